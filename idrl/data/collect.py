@@ -1,0 +1,93 @@
+"""`collect`: roll a policy out in the delayed environment and write the episodes as a dataset."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from idrl.data.format import check_dataset_id, default_dataset_id
+from idrl.data.writer import dataset_root, write_dataset
+from idrl.delay import ObservationMode, PreActions, check_delay, parse_pre_actions
+from idrl.envs import DEFAULT_TASK, make_env
+from idrl.errors import IdrlError
+from idrl.policy import Policy, RandomPolicy, load_policy
+
+
+@dataclass(frozen=True)
+class CollectConfig:
+    """Everything that decides a collected dataset; saved in its metadata."""
+
+    env_id: str = DEFAULT_TASK
+    delay: int = 5
+    n_episodes: int = 10
+    policy: str = "random"  # "random" or the path of a policy folder
+    seed: int = 0
+    num_envs: int = 1
+    pre_actions: str | None = None  # None: the policy's convention, or zeros for the random policy
+    dataset_id: str | None = None  # None: the standard id for env, delay and policy
+    out: str | None = None  # a Minari root to write into instead of the standard one
+    force: bool = False
+
+
+def resolve_policy(config: CollectConfig) -> tuple[Policy, PreActions]:
+    """The acting policy and the pre-episode convention; `IdrlError` if the policy does not fit."""
+    env = make_env(config.env_id, config.delay)
+    if config.policy == "random":
+        return RandomPolicy(env.action_space), parse_pre_actions(config.pre_actions or "zeros")
+    policy = load_policy(config.policy)
+    spec = policy.spec
+    if spec.env_id != config.env_id:
+        raise IdrlError(f"the policy at {config.policy} is for {spec.env_id}, not {config.env_id}: pass --env {spec.env_id}")
+    if spec.delay != config.delay:
+        raise IdrlError(f"the policy at {config.policy} acts under delay {spec.delay}, not {config.delay}: pass --delay {spec.delay}")
+    expected = env.observation_space.shape[0] + (
+        spec.delay * env.action_space.shape[0] if policy.observation is ObservationMode.AUGMENTED else 0
+    )
+    if spec.obs_dim != expected or spec.act_dim != env.action_space.shape[0]:
+        raise IdrlError(f"the policy at {config.policy} has input/output sizes that do not fit {config.env_id}")
+    return policy, parse_pre_actions(config.pre_actions or spec.pre_actions)
+
+
+def collect(config: CollectConfig, progress: bool = True, command: str | None = None) -> Path:
+    """Collect `config.n_episodes` episodes and write them atomically; return the dataset folder."""
+    check_delay(config.delay)
+    if config.n_episodes < 1:
+        raise IdrlError(f"--n must be at least 1, got {config.n_episodes}")
+    policy, pre_actions = resolve_policy(config)
+    dataset_id = check_dataset_id(config.dataset_id or default_dataset_id(config.env_id, config.delay, policy.name))
+    root = dataset_root(config.out)
+    if (root / dataset_id).exists() and not config.force:  # refuse before the work, not after
+        raise IdrlError(f"dataset {dataset_id} already exists at {root / dataset_id}: pass --force to replace it, or bump -vN")
+
+    from idrl.rollout import rollouts
+
+    episodes = rollouts(
+        config.env_id, config.delay, policy, config.n_episodes, config.seed, config.num_envs, pre_actions
+    )
+    bar = tqdm(episodes, total=config.n_episodes, unit="ep", disable=not progress, desc=f"collect {dataset_id}")
+    returns: list[float] = []
+
+    def shown():
+        for ep in bar:
+            returns.append(ep.ret)
+            bar.set_postfix(ret=f"{np.mean(returns[-100:]):.1f}", refresh=False)
+            yield ep
+
+    return write_dataset(
+        shown(),
+        dataset_id,
+        env_id=config.env_id,
+        delay=config.delay,
+        pre_actions=pre_actions,
+        policy_name=policy.name,
+        checkpoint_hash=policy.checkpoint_hash,
+        seed=config.seed,
+        root=root,
+        force=config.force,
+        command=command,
+        config={**asdict(config), "pre_actions": pre_actions.value},
+        description=f"{policy.name} policy on {config.env_id} under a constant observation delay of {config.delay} steps",
+    )
