@@ -78,12 +78,17 @@ def action_window(t: Any, delay: int) -> np.ndarray:
     return np.asarray(t)[..., None] + np.arange(delay)
 
 
-def augment(state: np.ndarray, window: np.ndarray) -> np.ndarray:
-    """The flat augmented state from a delayed state (..., S) and its action window (..., D, A)."""
-    state = np.asarray(state)
-    window = np.asarray(window)
+def augment(state: Any, window: Any) -> Any:
+    """The flat augmented state from delayed states (..., S) and their action windows (..., D, A).
+
+    The one definition of the layout, for numpy arrays (the wrapper) and torch tensors (samplers).
+    """
     flat = window.reshape(*window.shape[:-2], window.shape[-2] * window.shape[-1])
-    return np.concatenate([state, flat.astype(np.result_type(state, flat), copy=False)], axis=-1)
+    if isinstance(state, np.ndarray):
+        return np.concatenate([state, flat.astype(np.result_type(state, flat), copy=False)], axis=-1)
+    import torch  # only the samplers pass tensors; the wrapper stays torch-free
+
+    return torch.cat([state, flat.to(state.dtype)], dim=-1)
 
 
 def augmented_space(observation_space: gym.spaces.Box, action_space: gym.spaces.Box, delay: int) -> gym.spaces.Box:
