@@ -1,0 +1,123 @@
+"""`idrl`: the command line. Every command builds a config and calls the library; no logic lives here.
+
+Bad input ends with one line on stderr (``idrl: error: ...``) and exit code 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import shlex
+import sys
+import click
+
+from idrl.errors import IdrlError
+
+
+def _command_line() -> str:
+    return "idrl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="idrl")
+def cli() -> None:
+    """Imitation learning from delayed demonstrations."""
+
+
+@cli.command()
+@click.option("--env", "env_id", default="InvertedPendulum-v4", show_default=True, help="Gymnasium task id.")
+@click.option("--delay", type=int, default=5, show_default=True, help="Constant observation delay D (steps).")
+@click.option("--n", "n_episodes", type=int, default=10, show_default=True, help="Number of episodes.")
+@click.option("--policy", default="random", show_default=True, help="'random' or a policy folder.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Episode i is reset with seed + i.")
+@click.option("--num-envs", type=int, default=1, show_default=True, help="Vector environments stepped together.")
+@click.option(
+    "--pre-actions",
+    type=click.Choice(["zeros", "random"]),
+    default=None,
+    help="Pre-episode action slots [default: the policy's, else zeros].",
+)
+@click.option("--dataset-id", default=None, help="Dataset id [default: idrl/<task>-d<D>-<policy>-v0].")
+@click.option("--out", type=click.Path(file_okay=False), default=None, help="Minari root to write into.")
+@click.option("--force", is_flag=True, help="Replace an existing dataset with the same id.")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+def collect(quiet: bool, **options: object) -> None:
+    """Roll a policy out under an observation delay and write a Minari dataset."""
+    from idrl.data.collect import CollectConfig, collect as run
+
+    path = run(CollectConfig(**options), progress=not quiet, command=_command_line())
+    click.echo(f"wrote {path}")
+
+
+@cli.group()
+def datasets() -> None:
+    """List, show and check local datasets."""
+
+
+_root_option = click.option(
+    "--root", type=click.Path(file_okay=False), default=None, help="Minari root [default: MINARI_DATASETS_PATH]."
+)
+
+
+@datasets.command("list")
+@_root_option
+def datasets_list(root: str | None) -> None:
+    """The idrl datasets under the Minari root."""
+    from idrl.data.catalog import list_datasets
+
+    rows = list_datasets(root)
+    if not rows:
+        click.echo("no idrl datasets; make one with `idrl collect`")
+        return
+    click.echo(f"{'id':50s} {'env':22s} {'D':>3s} {'policy':10s} {'episodes':>8s} {'steps':>9s} {'return':>18s}")
+    for r in rows:
+        ret = f"{r.meta.return_mean:.1f} +- {r.meta.return_std:.1f}"
+        click.echo(
+            f"{r.dataset_id:50s} {r.meta.env_id:22s} {r.meta.delay:3d} {r.meta.policy.name:10s} "
+            f"{r.meta.num_episodes:8d} {r.meta.num_steps:9d} {ret:>18s}"
+        )
+
+
+@datasets.command("show")
+@click.argument("dataset")
+@_root_option
+def datasets_show(dataset: str, root: str | None) -> None:
+    """The metadata of DATASET (an id or a path)."""
+    from idrl.data.catalog import describe
+
+    click.echo(describe(dataset, root))
+
+
+@datasets.command("check")
+@click.argument("dataset")
+@_root_option
+def datasets_check(dataset: str, root: str | None) -> None:
+    """Validate DATASET (an id or a path) against the idrl format and summarise it."""
+    from idrl.data.catalog import check
+
+    click.echo(check(dataset, root))
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: run the command, turning bad input into one line and exit code 2."""
+    try:
+        cli.main(args=argv, prog_name="idrl", standalone_mode=False)
+    except IdrlError as err:
+        click.echo(f"idrl: error: {err}", err=True)
+        return 2
+    except click.exceptions.Exit as done:
+        return done.exit_code
+    except click.ClickException as err:
+        click.echo(f"idrl: error: {err.format_message()} (see idrl --help)", err=True)
+        return 2
+    except (KeyboardInterrupt, click.Abort):
+        click.echo("idrl: interrupted; nothing was written", err=True)
+        return 130
+    return 0
+
+
+def run() -> None:
+    """Console-script entry point."""
+    sys.exit(main())
+
+
+if __name__ == "__main__":
+    run()
