@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import shlex
 import sys
+
 import click
 
 from idrl.errors import IdrlError
@@ -28,7 +29,9 @@ def cli() -> None:
 @click.option("--n", "n_episodes", type=int, default=10, show_default=True, help="Number of episodes.")
 @click.option("--policy", default="random", show_default=True, help="'random' or a policy folder.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Episode i is reset with seed + i.")
-@click.option("--num-envs", type=int, default=1, show_default=True, help="Vector environments stepped together.")
+@click.option(
+    "--num-envs", type=int, default=1, show_default=True, help="Vector environments stepped together."
+)
 @click.option(
     "--pre-actions",
     type=click.Choice(["zeros", "random"]),
@@ -41,7 +44,8 @@ def cli() -> None:
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def collect(quiet: bool, **options: object) -> None:
     """Roll a policy out under an observation delay and write a Minari dataset."""
-    from idrl.data.collect import CollectConfig, collect as run
+    from idrl.data.collect import CollectConfig
+    from idrl.data.collect import collect as run
 
     path = run(CollectConfig(**options), progress=not quiet, command=_command_line())
     click.echo(f"wrote {path}")
@@ -53,7 +57,10 @@ def datasets() -> None:
 
 
 _root_option = click.option(
-    "--root", type=click.Path(file_okay=False), default=None, help="Minari root [default: MINARI_DATASETS_PATH]."
+    "--root",
+    type=click.Path(file_okay=False),
+    default=None,
+    help="Minari root [default: MINARI_DATASETS_PATH].",
 )
 
 
@@ -67,7 +74,9 @@ def datasets_list(root: str | None) -> None:
     if not rows:
         click.echo("no idrl datasets; make one with `idrl collect`")
         return
-    click.echo(f"{'id':50s} {'env':22s} {'D':>3s} {'policy':10s} {'episodes':>8s} {'steps':>9s} {'return':>18s}")
+    click.echo(
+        f"{'id':50s} {'env':22s} {'D':>3s} {'policy':10s} {'episodes':>8s} {'steps':>9s} {'return':>18s}"
+    )
     for r in rows:
         ret = f"{r.meta.return_mean:.1f} +- {r.meta.return_std:.1f}"
         click.echo(

@@ -60,7 +60,9 @@ def parse_pre_actions(value: str | PreActions) -> PreActions:
         return PreActions(value)
     except ValueError:
         choices = ", ".join(p.value for p in PreActions)
-        raise IdrlError(f"unknown pre-episode action convention {value!r}; choose one of: {choices}") from None
+        raise IdrlError(
+            f"unknown pre-episode action convention {value!r}; choose one of: {choices}"
+        ) from None
 
 
 def observed_index(t: Any, delay: int) -> Any:
@@ -91,7 +93,9 @@ def augment(state: Any, window: Any) -> Any:
     return torch.cat([state, flat.to(state.dtype)], dim=-1)
 
 
-def augmented_space(observation_space: gym.spaces.Box, action_space: gym.spaces.Box, delay: int) -> gym.spaces.Box:
+def augmented_space(
+    observation_space: gym.spaces.Box, action_space: gym.spaces.Box, delay: int
+) -> gym.spaces.Box:
     """The Box of augmented states: the state's bounds, then the action bounds D times."""
     low = np.concatenate([observation_space.low, np.tile(action_space.low, delay)])
     high = np.concatenate([observation_space.high, np.tile(action_space.high, delay)])
@@ -194,7 +198,9 @@ class ObservationDelay(gym.Wrapper, gym.utils.RecordConstructorArgs):
         try:
             self.mode = ObservationMode(observation)
         except ValueError:
-            raise IdrlError(f"unknown observation mode {observation!r}; use 'delayed' or 'augmented'") from None
+            raise IdrlError(
+                f"unknown observation mode {observation!r}; use 'delayed' or 'augmented'"
+            ) from None
         self.pre_actions = parse_pre_actions(pre_actions)
         if self.mode is ObservationMode.AUGMENTED:
             self.observation_space = augmented_space(env.observation_space, env.action_space, self.delay)

@@ -8,7 +8,9 @@ from torch import nn
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0  # the SAC range of the reference code, via a tanh rescale
 
 
-def mlp(in_dim: int, out_dim: int, hidden: tuple[int, ...], activation: type[nn.Module] = nn.ReLU) -> nn.Sequential:
+def mlp(
+    in_dim: int, out_dim: int, hidden: tuple[int, ...], activation: type[nn.Module] = nn.ReLU
+) -> nn.Sequential:
     """A plain MLP: Linear, activation, ..., Linear."""
     layers: list[nn.Module] = []
     last = in_dim
@@ -23,7 +25,12 @@ class SquashedGaussianActor(nn.Module):
     """The SAC actor: a Gaussian over pre-tanh actions, squashed and rescaled to the action box."""
 
     def __init__(
-        self, obs_dim: int, act_dim: int, hidden: tuple[int, ...], action_low: torch.Tensor, action_high: torch.Tensor
+        self,
+        obs_dim: int,
+        act_dim: int,
+        hidden: tuple[int, ...],
+        action_low: torch.Tensor,
+        action_high: torch.Tensor,
     ) -> None:
         super().__init__()
         self.trunk = mlp(obs_dim, 2 * act_dim, hidden)

@@ -80,7 +80,9 @@ class PolicySpec:
 class ActorPolicy:
     """A squashed-Gaussian actor acting with its mean action."""
 
-    def __init__(self, spec: PolicySpec, actor: SquashedGaussianActor, checkpoint_hash: str | None = None) -> None:
+    def __init__(
+        self, spec: PolicySpec, actor: SquashedGaussianActor, checkpoint_hash: str | None = None
+    ) -> None:
         self.spec = spec
         self.actor = actor.eval()
         self.name = spec.name

@@ -103,7 +103,9 @@ def rollouts(
             inputs = obs if policy.observation is ObservationMode.AUGMENTED else obs[:, :obs_dim]
             rows = [k for k, s in enumerate(slots) if s is not None]
             actions = np.zeros((num_envs, *action_space.shape), dtype=action_space.dtype)
-            actions[rows] = np.asarray(policy.act(inputs[rows], [s.rng for s in live]), dtype=action_space.dtype)
+            actions[rows] = np.asarray(
+                policy.act(inputs[rows], [s.rng for s in live]), dtype=action_space.dtype
+            )
             obs, rewards, terms, truncs, info = envs.step(actions)
             for k in rows:
                 s = slots[k]
@@ -129,7 +131,9 @@ def rollouts(
                 reset_seeds.append(seed + starts[k] if k in starts else None)
             obs, reset_info = envs.reset(seed=reset_seeds, options={"reset_mask": done})
             for k, index in starts.items():
-                slots[k] = _Open(index, seed + index, obs[k], reset_info["state"][k], reset_info["pre_actions"][k])
+                slots[k] = _Open(
+                    index, seed + index, obs[k], reset_info["state"][k], reset_info["pre_actions"][k]
+                )
             while pending in finished:
                 yield finished.pop(pending)
                 pending += 1

@@ -19,7 +19,16 @@ def run_pair(env_id: str, delay: int, steps: int, pre: str = "zeros", seed: int 
     x, info = delayed.reset(seed=seed)
     s, _ = plain.reset(seed=seed)
     rng = np.random.default_rng(0)
-    rec = {"x": [x], "s": [s], "info_state": [info["state"]], "r": [], "r0": [], "term": [], "term0": [], "a": []}
+    rec = {
+        "x": [x],
+        "s": [s],
+        "info_state": [info["state"]],
+        "r": [],
+        "r0": [],
+        "term": [],
+        "term0": [],
+        "a": [],
+    }
     rec["pre"] = info["pre_actions"]
     for _ in range(steps):
         a = rng.uniform(delayed.action_space.low, delayed.action_space.high).astype(np.float32)
@@ -66,7 +75,7 @@ def test_random_pre_actions_follow_the_reset_seed_and_leave_the_task_alone() -> 
     a = make_env(PENDULUM, 3, pre_actions="random")
     b = make_env(PENDULUM, 3, pre_actions="random")
     z = make_env(PENDULUM, 3)
-    (oa, ia), (ob, ib), (oz, _) = a.reset(seed=5), b.reset(seed=5), z.reset(seed=5)
+    (oa, ia), (_, ib), (oz, _) = a.reset(seed=5), b.reset(seed=5), z.reset(seed=5)
     np.testing.assert_array_equal(ia["pre_actions"], ib["pre_actions"])
     np.testing.assert_array_equal(oa, oz)  # drawing pre-actions does not shift the task's randomness
     _, ic = a.reset(seed=6)

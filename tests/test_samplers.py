@@ -48,6 +48,8 @@ def test_sampling_stays_inside_the_chosen_episodes(data) -> None:
     chosen = choose_episodes(data.num_episodes, 3, seed=0)
     sampler = AugmentedSampler(data, episodes=chosen, dtype=torch.float64)
     assert sampler.num_transitions == int(data.lengths[chosen].sum())
-    allowed = {tuple(sampler.episode_states(i)[t].tolist()) for i in range(3) for t in range(data.lengths[chosen[i]])}
+    allowed = {
+        tuple(sampler.episode_states(i)[t].tolist()) for i in range(3) for t in range(data.lengths[chosen[i]])
+    }
     batch = sampler.sample(200)
     assert all(tuple(row.tolist()) in allowed for row in batch.x)

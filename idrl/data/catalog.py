@@ -75,10 +75,14 @@ def check(ref: str | Path, root: str | Path | None = None) -> str:
         o, t = data.obs_starts[e], data.lengths[e]
         seen = states[o + np.maximum(np.arange(t + 1) - data.delay, 0)]
         if not np.array_equal(data.observations[o : o + t + 1], seen):
-            raise IdrlError(f"{data.name}: episode {e}'s observations are not its states delayed by {data.delay} steps")
+            raise IdrlError(
+                f"{data.name}: episode {e}'s observations are not its states delayed by {data.delay} steps"
+            )
     returns = data.episode_returns()
     with h5py.File(data.path / "data" / MAIN_FILE, "r") as file:
-        recorded = np.array([file[f"episode_{e}"].attrs.get(RETURN_ATTR, np.nan) for e in range(data.num_episodes)])
+        recorded = np.array(
+            [file[f"episode_{e}"].attrs.get(RETURN_ATTR, np.nan) for e in range(data.num_episodes)]
+        )
     if not np.allclose(recorded, returns):
         raise IdrlError(f"{data.name}: recorded episode returns differ from the sums of the stored rewards")
     lengths = data.lengths

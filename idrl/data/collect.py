@@ -40,14 +40,20 @@ def resolve_policy(config: CollectConfig) -> tuple[Policy, PreActions]:
     policy = load_policy(config.policy)
     spec = policy.spec
     if spec.env_id != config.env_id:
-        raise IdrlError(f"the policy at {config.policy} is for {spec.env_id}, not {config.env_id}: pass --env {spec.env_id}")
+        raise IdrlError(
+            f"the policy at {config.policy} is for {spec.env_id}, not {config.env_id}: pass --env {spec.env_id}"
+        )
     if spec.delay != config.delay:
-        raise IdrlError(f"the policy at {config.policy} acts under delay {spec.delay}, not {config.delay}: pass --delay {spec.delay}")
+        raise IdrlError(
+            f"the policy at {config.policy} acts under delay {spec.delay}, not {config.delay}: pass --delay {spec.delay}"
+        )
     expected = env.observation_space.shape[0] + (
         spec.delay * env.action_space.shape[0] if policy.observation is ObservationMode.AUGMENTED else 0
     )
     if spec.obs_dim != expected or spec.act_dim != env.action_space.shape[0]:
-        raise IdrlError(f"the policy at {config.policy} has input/output sizes that do not fit {config.env_id}")
+        raise IdrlError(
+            f"the policy at {config.policy} has input/output sizes that do not fit {config.env_id}"
+        )
     return policy, parse_pre_actions(config.pre_actions or spec.pre_actions)
 
 
@@ -57,17 +63,23 @@ def collect(config: CollectConfig, progress: bool = True, command: str | None = 
     if config.n_episodes < 1:
         raise IdrlError(f"--n must be at least 1, got {config.n_episodes}")
     policy, pre_actions = resolve_policy(config)
-    dataset_id = check_dataset_id(config.dataset_id or default_dataset_id(config.env_id, config.delay, policy.name))
+    dataset_id = check_dataset_id(
+        config.dataset_id or default_dataset_id(config.env_id, config.delay, policy.name)
+    )
     root = dataset_root(config.out)
     if (root / dataset_id).exists() and not config.force:  # refuse before the work, not after
-        raise IdrlError(f"dataset {dataset_id} already exists at {root / dataset_id}: pass --force to replace it, or bump -vN")
+        raise IdrlError(
+            f"dataset {dataset_id} already exists at {root / dataset_id}: pass --force to replace it, or bump -vN"
+        )
 
     from idrl.rollout import rollouts
 
     episodes = rollouts(
         config.env_id, config.delay, policy, config.n_episodes, config.seed, config.num_envs, pre_actions
     )
-    bar = tqdm(episodes, total=config.n_episodes, unit="ep", disable=not progress, desc=f"collect {dataset_id}")
+    bar = tqdm(
+        episodes, total=config.n_episodes, unit="ep", disable=not progress, desc=f"collect {dataset_id}"
+    )
     returns: list[float] = []
 
     def shown():

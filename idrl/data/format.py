@@ -30,7 +30,9 @@ PRE_ACTIONS_ATTR = "pre_actions"
 RETURN_ATTR = "return"
 DEFAULT_NAMESPACE = "idrl"
 
-_ID_RE = re.compile(r"^(?P<ns>[A-Za-z0-9_.-]{2,}(/[A-Za-z0-9_.-]+)*)/(?P<name>[A-Za-z0-9_.-]+)-v(?P<version>\d+)$")
+_ID_RE = re.compile(
+    r"^(?P<ns>[A-Za-z0-9_.-]{2,}(/[A-Za-z0-9_.-]+)*)/(?P<name>[A-Za-z0-9_.-]+)-v(?P<version>\d+)$"
+)
 
 
 def default_dataset_id(env_id: str, delay: int, policy: str, version: int = 0) -> str:
@@ -85,11 +87,15 @@ class DatasetMeta:
     def from_json(raw: Any, where: str) -> DatasetMeta:
         """Parse and validate; `IdrlError` naming `where` if the metadata is missing or malformed."""
         if not isinstance(raw, dict):
-            raise IdrlError(f"{where} has no idrl metadata (no delay recorded): it was not written by idrl collect")
+            raise IdrlError(
+                f"{where} has no idrl metadata (no delay recorded): it was not written by idrl collect"
+            )
         try:
             version = int(raw["format_version"])
             if version > FORMAT_VERSION:
-                raise IdrlError(f"{where} uses idrl format {version}; this idrl reads up to {FORMAT_VERSION}: upgrade idrl")
+                raise IdrlError(
+                    f"{where} uses idrl format {version}; this idrl reads up to {FORMAT_VERSION}: upgrade idrl"
+                )
             return DatasetMeta(
                 env_id=str(raw["env_id"]),
                 delay=check_delay(raw["delay"]),

@@ -39,12 +39,16 @@ def resolve_dataset(ref: str | Path, root: str | Path | None = None) -> tuple[Pa
         return path, str(ref)
     ref = str(ref)
     if "/" not in ref or ref.startswith((".", "/", "~")):
-        raise IdrlError(f"no dataset at {ref}: give an existing path or an id such as idrl/hopper-v4-d5-expert-v0")
+        raise IdrlError(
+            f"no dataset at {ref}: give an existing path or an id such as idrl/hopper-v4-d5-expert-v0"
+        )
     check_dataset_id(ref)
     base = dataset_root(root)
     folder = base / ref
     if not (folder / "data" / METADATA_FILE).is_file():
-        raise IdrlError(f"no dataset {ref} under {base}: see `idrl datasets list`, or collect it with `idrl collect`")
+        raise IdrlError(
+            f"no dataset {ref} under {base}: see `idrl datasets list`, or collect it with `idrl collect`"
+        )
     return folder, ref
 
 
@@ -111,7 +115,9 @@ class DelayedDataset:
         with _open(self.path, self.name) as file:
             for e in range(self.num_episodes):
                 start = self.obs_starts[e]
-                file[f"episode_{e}/infos/{STATE_INFO}"].read_direct(out, dest_sel=np.s_[start : start + self.lengths[e] + 1])
+                file[f"episode_{e}/infos/{STATE_INFO}"].read_direct(
+                    out, dest_sel=np.s_[start : start + self.lengths[e] + 1]
+                )
         return out
 
 
@@ -123,7 +129,9 @@ def choose_episodes(num_episodes: int, k: int | None, seed: int = 0) -> np.ndarr
     if k is None:
         return np.arange(num_episodes)
     if not 1 <= k <= num_episodes:
-        raise IdrlError(f"--n-traj must be between 1 and {num_episodes} (the episodes in the dataset), got {k}")
+        raise IdrlError(
+            f"--n-traj must be between 1 and {num_episodes} (the episodes in the dataset), got {k}"
+        )
     return np.sort(np.random.default_rng(seed).permutation(num_episodes)[:k])
 
 
@@ -132,7 +140,9 @@ def _open(folder: Path, name: str) -> h5py.File:
     try:
         return h5py.File(file, "r")
     except OSError as err:
-        raise IdrlError(f"cannot open {file} ({err}): the file is missing, truncated or corrupt; re-collect or re-download {name}") from None
+        raise IdrlError(
+            f"cannot open {file} ({err}): the file is missing, truncated or corrupt; re-collect or re-download {name}"
+        ) from None
 
 
 def load_dataset(ref: str | Path, root: str | Path | None = None) -> DelayedDataset:
@@ -143,7 +153,9 @@ def load_dataset(ref: str | Path, root: str | Path | None = None) -> DelayedData
         with _open(folder, name) as file:
             return _read(file, folder, name, raw, meta)
     except (KeyError, OSError, ValueError, TypeError) as err:
-        raise IdrlError(f"{name} does not match the idrl format ({type(err).__name__}: {err}); re-collect or re-download it") from None
+        raise IdrlError(
+            f"{name} does not match the idrl format ({type(err).__name__}: {err}); re-collect or re-download it"
+        ) from None
 
 
 def _read(file: h5py.File, folder: Path, name: str, raw: dict, meta: DatasetMeta) -> DelayedDataset:
@@ -169,12 +181,16 @@ def _read(file: h5py.File, folder: Path, name: str, raw: dict, meta: DatasetMeta
         }
         for key, (got, want) in shapes.items():
             if tuple(got) != want:
-                raise IdrlError(f"{name}: episode {e} has {key} of shape {tuple(got)}, expected {want} (inconsistent shapes)")
+                raise IdrlError(
+                    f"{name}: episode {e} has {key} of shape {tuple(got)}, expected {want} (inconsistent shapes)"
+                )
         if t < 1:
             raise IdrlError(f"{name}: episode {e} has no steps")
     steps, obs_rows = int(lengths.sum()), int(lengths.sum() + n_episodes)
     if steps != meta.num_steps or n_episodes != meta.num_episodes:
-        raise IdrlError(f"{name}: holds {n_episodes} episodes / {steps} steps, its idrl metadata says {meta.num_episodes} / {meta.num_steps}")
+        raise IdrlError(
+            f"{name}: holds {n_episodes} episodes / {steps} steps, its idrl metadata says {meta.num_episodes} / {meta.num_steps}"
+        )
     step_starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
     obs_starts = step_starts + np.arange(n_episodes)
     observations = np.empty((obs_rows, obs_dim), dtype=obs0.dtype)

@@ -61,7 +61,9 @@ class _Sampler:
         dtype: torch.dtype,
     ) -> None:
         self.data = data
-        self.episodes = np.arange(data.num_episodes) if episodes is None else np.asarray(episodes, dtype=np.int64)
+        self.episodes = (
+            np.arange(data.num_episodes) if episodes is None else np.asarray(episodes, dtype=np.int64)
+        )
         if self.episodes.size == 0 or self.episodes.min() < 0 or self.episodes.max() >= data.num_episodes:
             raise IdrlError(f"episode indices must lie in [0, {data.num_episodes})")
         self.device, self.dtype = torch.device(device), dtype
@@ -138,7 +140,9 @@ class AugmentedSampler(_Sampler):
         obs_rows = self._obs_starts[episode] + observed_index(t, self._shift)
         act_rows = self._ext_starts[episode][..., None] + action_window(t, self.delay)
         state = self.observations[self._index(obs_rows)]
-        window = self.ext_actions[self._index(act_rows.reshape(-1))].reshape(len(t), self.delay, self.data.act_dim)
+        window = self.ext_actions[self._index(act_rows.reshape(-1))].reshape(
+            len(t), self.delay, self.data.act_dim
+        )
         return augment(state, window)
 
     def transitions(self, indices: np.ndarray) -> AugmentedBatch:

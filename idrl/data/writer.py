@@ -66,7 +66,9 @@ def git_commit() -> str | None:
     """The commit of the idrl checkout in use, if it is one."""
     here = Path(__file__).resolve().parent
     try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, timeout=5)
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, timeout=5
+        )
     except (OSError, subprocess.SubprocessError):
         return None
     return (out.stdout.strip() or None) if out.returncode == 0 else None
@@ -129,7 +131,9 @@ def write_dataset(
     check_dataset_id(dataset_id)
     target = root / dataset_id
     if target.exists() and not force:
-        raise IdrlError(f"dataset {dataset_id} already exists at {target}: pass --force to replace it, or bump -vN")
+        raise IdrlError(
+            f"dataset {dataset_id} already exists at {target}: pass --force to replace it, or bump -vN"
+        )
     namespace = minari.dataset.minari_dataset.parse_dataset_id(dataset_id)[0]
     env = make_env(env_id, delay, observation="delayed", pre_actions=pre_actions.value)
     with minari_root(root):
