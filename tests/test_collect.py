@@ -252,7 +252,7 @@ def test_interrupt_mid_write_leaves_nothing_and_keeps_the_old(capsys, minari_roo
     ]
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL])
 def test_signal_during_collect_leaves_no_dataset(minari_root: Path, sig: signal.Signals) -> None:
     """A real process, stopped mid-collection: no dataset appears under the id."""
     env = {**os.environ, "MINARI_DATASETS_PATH": str(minari_root)}
@@ -276,7 +276,7 @@ def test_signal_during_collect_leaves_no_dataset(minari_root: Path, sig: signal.
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=30)
     assert not (minari_root / "idrl" / "pendulum-v1-d2-random-v0").exists()
-    if sig == signal.SIGINT:
+    if sig != signal.SIGKILL:
         assert proc.returncode == 130 and "Traceback" not in err
         assert not list((minari_root / "idrl").glob(".idrl-tmp-*"))  # cleaned up
     from idrl.data.catalog import list_datasets
