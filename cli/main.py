@@ -6,11 +6,11 @@ Bad input ends with one line on stderr (``idrl: error: ...``) and exit code 2, n
 from __future__ import annotations
 
 import shlex
-import signal
 import sys
 
 import click
 
+from idrl import interrupt
 from idrl.errors import IdrlError
 
 
@@ -108,7 +108,7 @@ def datasets_check(dataset: str, root: str | None) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the command, turning bad input into one line and exit code 2."""
-    _stop_cleanly_on_signals()
+    interrupt.install()
     try:
         cli.main(args=argv, prog_name="idrl", standalone_mode=False)
     except IdrlError as err:
@@ -123,20 +123,6 @@ def main(argv: list[str] | None = None) -> int:
         click.echo("idrl: interrupted; nothing was written", err=True)
         return 130
     return 0
-
-
-def _stop_cleanly_on_signals() -> None:
-    """Ctrl-C and `kill` unwind through the atomic writers, which remove their temporary folders.
-
-    SIGINT is set explicitly: a parent that ignored it (a background shell job, a process pool)
-    would otherwise make Ctrl-C a no-op.
-    """
-
-    def terminate(signum: int, frame: object) -> None:
-        raise KeyboardInterrupt
-
-    signal.signal(signal.SIGINT, signal.default_int_handler)
-    signal.signal(signal.SIGTERM, terminate)
 
 
 def run() -> None:

@@ -13,6 +13,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
+from idrl import interrupt
 from idrl.delay import ObservationMode, PreActions
 from idrl.envs import env_factory
 from idrl.errors import IdrlError
@@ -99,6 +100,7 @@ def rollouts(
         ]
         next_index, finished, pending = num_envs, {}, 0
         while any(s is not None for s in slots):
+            interrupt.check()
             live = [s for s in slots if s is not None]
             inputs = obs if policy.observation is ObservationMode.AUGMENTED else obs[:, :obs_dim]
             rows = [k for k, s in enumerate(slots) if s is not None]

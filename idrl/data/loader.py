@@ -114,10 +114,14 @@ class DelayedDataset:
         out = np.empty_like(self.observations)
         with _open(self.path, self.name) as file:
             for e in range(self.num_episodes):
-                start = self.obs_starts[e]
-                file[f"episode_{e}/infos/{STATE_INFO}"].read_direct(
-                    out, dest_sel=np.s_[start : start + self.lengths[e] + 1]
-                )
+                start, rows = self.obs_starts[e], self.lengths[e] + 1
+                states = file.get(f"episode_{e}/infos/{STATE_INFO}")
+                if states is None or states.shape != (rows, self.obs_dim):
+                    got = None if states is None else states.shape
+                    raise IdrlError(
+                        f"{self.name}: episode {e} has true states of shape {got}, expected {(rows, self.obs_dim)}"
+                    )
+                states.read_direct(out, dest_sel=np.s_[start : start + rows])
         return out
 
 
@@ -138,7 +142,7 @@ def choose_episodes(num_episodes: int, k: int | None, seed: int = 0) -> np.ndarr
 def _open(folder: Path, name: str) -> h5py.File:
     file = folder / "data" / MAIN_FILE
     try:
-        return h5py.File(file, "r")
+        return h5py.File(file, "r", rdcc_nbytes=0)  # each chunk is read once: no cache to fill
     except OSError as err:
         raise IdrlError(
             f"cannot open {file} ({err}): the file is missing, truncated or corrupt; re-collect or re-download {name}"
@@ -158,31 +162,30 @@ def load_dataset(ref: str | Path, root: str | Path | None = None) -> DelayedData
         ) from None
 
 
+def _open_arrays(group: h5py.Group) -> dict[str, h5py.h5d.DatasetID]:
+    """The episode's arrays through h5py's low-level API: ~15x cheaper than ``group[name]``."""
+    names = ("observations", *STEP_KEYS)  # the true states are checked and read by `oracle_states`
+    return {name: h5py.h5d.open(group.id, name.encode()) for name in names}
+
+
 def _read(file: h5py.File, folder: Path, name: str, raw: dict, meta: DatasetMeta) -> DelayedDataset:
     n_episodes = int(raw.get("total_episodes", -1))
     groups = [f"episode_{e}" for e in range(n_episodes)]
     if n_episodes < 1 or any(g not in file for g in groups):
         raise IdrlError(f"{name}: metadata announces {n_episodes} episodes but the file holds {len(file)}")
-    obs0 = file[f"{groups[0]}/observations"]
-    act0 = file[f"{groups[0]}/actions"]
-    if obs0.ndim != 2 or act0.ndim != 2:
+    # Pass 1, shapes only. Arrays are opened per episode and dropped after use: open datasets keep
+    # chunk caches, which for a whole dataset would cost several times its size in memory.
+    shapes = [{key: tuple(dset.shape) for key, dset in _open_arrays(file[g]).items()} for g in groups]
+    if any(len(shape["observations"]) != 2 or len(shape["actions"]) != 2 for shape in shapes):
         raise IdrlError(f"{name}: observations and actions must be 2-D arrays")
-    obs_dim, act_dim = obs0.shape[1], act0.shape[1]
-    lengths = np.empty(n_episodes, dtype=np.int64)
-    for e, g in enumerate(groups):
-        grp = file[g]
-        t = grp["actions"].shape[0]
-        lengths[e] = t
-        shapes = {
-            "observations": (grp["observations"].shape, (t + 1, obs_dim)),
-            "actions": (grp["actions"].shape, (t, act_dim)),
-            f"infos/{STATE_INFO}": (grp[f"infos/{STATE_INFO}"].shape, (t + 1, obs_dim)),
-            **{k: (grp[k].shape, (t,)) for k in STEP_KEYS[1:]},
-        }
-        for key, (got, want) in shapes.items():
-            if tuple(got) != want:
+    obs_dim, act_dim = shapes[0]["observations"][1], shapes[0]["actions"][1]
+    lengths = np.array([shape["actions"][0] for shape in shapes], dtype=np.int64)
+    for e, (shape, t) in enumerate(zip(shapes, lengths, strict=True)):
+        want = {"observations": (t + 1, obs_dim), "actions": (t, act_dim)}
+        for key, got in shape.items():
+            if got != want.get(key, (t,)):
                 raise IdrlError(
-                    f"{name}: episode {e} has {key} of shape {tuple(got)}, expected {want} (inconsistent shapes)"
+                    f"{name}: episode {e} has {key} of shape {got}, expected {want.get(key, (t,))} (inconsistent shapes)"
                 )
         if t < 1:
             raise IdrlError(f"{name}: episode {e} has no steps")
@@ -193,20 +196,23 @@ def _read(file: h5py.File, folder: Path, name: str, raw: dict, meta: DatasetMeta
         )
     step_starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
     obs_starts = step_starts + np.arange(n_episodes)
-    observations = np.empty((obs_rows, obs_dim), dtype=obs0.dtype)
-    actions = np.empty((steps, act_dim), dtype=act0.dtype)
-    rewards = np.empty(steps, dtype=np.float64)
-    terminations = np.empty(steps, dtype=bool)
-    truncations = np.empty(steps, dtype=bool)
-    pre_actions = np.empty((n_episodes, meta.delay, act_dim), dtype=act0.dtype)
-    for e, g in enumerate(groups):
-        grp, o, s, t = file[g], obs_starts[e], step_starts[e], lengths[e]
-        grp["observations"].read_direct(observations, dest_sel=np.s_[o : o + t + 1])
-        grp["actions"].read_direct(actions, dest_sel=np.s_[s : s + t])
-        grp["rewards"].read_direct(rewards, dest_sel=np.s_[s : s + t])
-        grp["terminations"].read_direct(terminations, dest_sel=np.s_[s : s + t])
-        grp["truncations"].read_direct(truncations, dest_sel=np.s_[s : s + t])
-        pre = grp.attrs.get(PRE_ACTIONS_ATTR)
+    observations = np.empty((obs_rows, obs_dim), dtype=file[f"{groups[0]}/observations"].dtype)
+    actions = np.empty((steps, act_dim), dtype=file[f"{groups[0]}/actions"].dtype)
+    flat = {
+        "actions": actions,
+        "rewards": np.empty(steps, dtype=np.float64),
+        "terminations": np.empty(steps, dtype=bool),
+        "truncations": np.empty(steps, dtype=bool),
+    }
+    pre_actions = np.empty((n_episodes, meta.delay, act_dim), dtype=actions.dtype)
+    for e, g in enumerate(groups):  # pass 2: whole-dataset reads into row ranges of the flat arrays
+        group = file[g]
+        arrays = _open_arrays(group)
+        o, s, t = obs_starts[e], step_starts[e], lengths[e]
+        arrays["observations"].read(h5py.h5s.ALL, h5py.h5s.ALL, observations[o : o + t + 1])
+        for key, out in flat.items():
+            arrays[key].read(h5py.h5s.ALL, h5py.h5s.ALL, out[s : s + t])
+        pre = group.attrs.get(PRE_ACTIONS_ATTR)
         if pre is None or np.shape(pre) != (meta.delay, act_dim):
             raise IdrlError(f"{name}: episode {e} lacks its ({meta.delay}, {act_dim}) pre-episode actions")
         pre_actions[e] = pre
@@ -216,9 +222,9 @@ def _read(file: h5py.File, folder: Path, name: str, raw: dict, meta: DatasetMeta
         meta=meta,
         observations=observations,
         actions=actions,
-        rewards=rewards,
-        terminations=terminations,
-        truncations=truncations,
+        rewards=flat["rewards"],
+        terminations=flat["terminations"],
+        truncations=flat["truncations"],
         pre_actions=pre_actions,
         lengths=lengths,
         obs_starts=obs_starts,

@@ -9,7 +9,8 @@
 Both index within one episode only (a transition never crosses an episode boundary), keep
 termination and time-limit truncation apart, and build x_t with the index functions and `augment`
 of `idrl.delay`: the same ones the environment wrapper uses online. Nothing is copied D-fold: x_t is
-gathered per batch from the flat observations and one padded copy of the actions.
+gathered per batch from the flat observations and one padded copy of the actions (x_t and
+x_{t+1} share one window of D + 1 actions).
 """
 
 from __future__ import annotations
@@ -23,6 +24,8 @@ import torch
 from idrl.data.loader import DelayedDataset
 from idrl.delay import action_window, augment, check_delay, observed_index
 from idrl.errors import IdrlError
+
+INDEX = np.int32  # per-transition row indices: half the memory of int64, accepted by index_select
 
 
 @dataclass(frozen=True)
@@ -50,15 +53,19 @@ class DelayedBatch:
 
 
 class _Sampler:
-    """The shared part: which steps may be drawn, the generator, and the per-step tensors."""
+    """The shared part: which steps may be drawn, the generator, and the per-step arrays.
+
+    Arrays stay in the loader's dtypes and are shared, not copied, on the CPU; each batch is cast
+    to `dtype` after gathering, which keeps memory at about one copy of the data.
+    """
 
     def __init__(
         self,
         data: DelayedDataset,
-        episodes: Sequence[int] | np.ndarray | None,
-        seed: int,
-        device: str | torch.device,
-        dtype: torch.dtype,
+        episodes: Sequence[int] | np.ndarray | None = None,
+        seed: int = 0,
+        device: str | torch.device = "cpu",
+        dtype: torch.dtype = torch.float32,
     ) -> None:
         self.data = data
         self.episodes = (
@@ -68,27 +75,45 @@ class _Sampler:
             raise IdrlError(f"episode indices must lie in [0, {data.num_episodes})")
         self.device, self.dtype = torch.device(device), dtype
         self.rng = np.random.default_rng(seed)
-        lengths = data.lengths[self.episodes]
-        # For every drawable step: its episode (position in self.episodes), t, and global step row.
-        self._step_episode = np.repeat(np.arange(len(self.episodes)), lengths)
-        first = np.concatenate([[0], np.cumsum(lengths)[:-1]])
-        self._step_t = np.arange(int(lengths.sum())) - np.repeat(first, lengths)
-        self._step_row = data.step_starts[self.episodes][self._step_episode] + self._step_t
         self._obs_starts = data.obs_starts[self.episodes]
-        self.observations = self._tensor(data.observations)
-        self.rewards = self._tensor(data.rewards)
-        self.terminated = torch.as_tensor(data.terminations, device=self.device)
-        self.truncated = torch.as_tensor(data.truncations, device=self.device)
+        self.observations = self._shared(data.observations)
+        self.actions = self._shared(data.actions)
+        self.rewards = self._shared(data.rewards)
+        self.terminated = self._shared(data.terminations)
+        self.truncated = self._shared(data.truncations)
+        lengths = data.lengths[self.episodes]
+        # For every drawable step: its episode (a position in self.episodes) and its t.
+        episode = np.repeat(np.arange(len(self.episodes)), lengths)
+        t = np.arange(int(lengths.sum())) - np.repeat(np.cumsum(lengths) - lengths, lengths)
+        self._step_row = (data.step_starts[self.episodes][episode] + t).astype(INDEX)
+        self._prepare(episode, t)
 
-    def _tensor(self, array: np.ndarray) -> torch.Tensor:
-        return torch.as_tensor(array, device=self.device).to(self.dtype)
+    def _prepare(self, episode: np.ndarray, t: np.ndarray) -> None:
+        """Precompute the subclass's per-transition rows (so a batch costs a few gathers)."""
+        raise NotImplementedError
 
-    @property
-    def num_transitions(self) -> int:
-        return len(self._step_t)
+    def _shared(self, array: np.ndarray) -> torch.Tensor:
+        return torch.from_numpy(array).to(self.device)
 
     def _index(self, rows: np.ndarray) -> torch.Tensor:
         return torch.from_numpy(np.ascontiguousarray(rows)).to(self.device)
+
+    def _gather(self, source: torch.Tensor, rows: torch.Tensor, cast: bool = True) -> torch.Tensor:
+        out = source.index_select(0, rows)
+        return out.to(self.dtype) if cast and out.dtype != self.dtype else out
+
+    def _step_fields(self, indices: np.ndarray) -> dict[str, torch.Tensor]:
+        rows = self._index(self._step_row[indices])
+        return {
+            "action": self._gather(self.actions, rows),
+            "reward": self._gather(self.rewards, rows),
+            "terminated": self._gather(self.terminated, rows, cast=False),
+            "truncated": self._gather(self.truncated, rows, cast=False),
+        }
+
+    @property
+    def num_transitions(self) -> int:
+        return len(self._step_row)
 
     def draw(self, batch_size: int) -> np.ndarray:
         """Uniform transition indices from the sampler's generator."""
@@ -113,51 +138,48 @@ class AugmentedSampler(_Sampler):
                 f"cannot rebuild delay {self.delay} from {data.name}, recorded under delay {data.delay}: "
                 f"the states s_(t-{self.delay}) were never observed; use a delay >= {data.delay}"
             )
-        super().__init__(data, episodes, seed, device, dtype)
         # o_k = s_max(k-D,0), so s_max(t-D',0) = o_max(t-(D'-D),0): the observation index shifts by D'-D.
         self._shift = self.delay - data.delay
-        self._ext_starts, ext = self._extended_actions()
-        self.ext_actions = self._tensor(ext)
-        self.actions = self._tensor(data.actions)
+        super().__init__(data, episodes, seed, device, dtype)
 
-    def _extended_actions(self) -> tuple[np.ndarray, np.ndarray]:
-        """Per episode the sequence e = (a_{-D'}..a_{-1}, a_0..a_{T-1}), concatenated.
-
-        Slots older than the dataset's own D pre-episode actions are zeros (see `idrl.delay`).
-        """
+    def _prepare(self, episode: np.ndarray, t: np.ndarray) -> None:
         data, delay = self.data, self.delay
         lengths = data.lengths[self.episodes]
-        starts = np.concatenate([[0], np.cumsum(lengths + delay)[:-1]])
+        self._ext_starts = np.cumsum(lengths + delay) - (lengths + delay)
         ext = np.zeros((int((lengths + delay).sum()), data.act_dim), dtype=data.actions.dtype)
-        ext[starts[self._step_episode] + delay + self._step_t] = data.actions[self._step_row]
-        if data.delay:
+        ext[self._ext_starts[episode] + delay + t] = data.actions[self._step_row]
+        if data.delay:  # slots older than the dataset's own D pre-episode actions stay zero
             slots = np.arange(self._shift, delay)
-            ext[(starts[:, None] + slots).ravel()] = data.pre_actions[self.episodes].reshape(-1, data.act_dim)
-        return starts, ext
+            ext[(self._ext_starts[:, None] + slots).ravel()] = data.pre_actions[self.episodes].reshape(
+                -1, data.act_dim
+            )
+        self.ext_actions = self._shared(ext)
+        # Row k of this view is action_window(k, D + 1) = e[k : k + D + 1], without a copy: x_t and
+        # x_{t+1} share D of their D + 1 actions, so one window row serves both.
+        rows, width = ext.shape
+        self._windows = self.ext_actions.as_strided((rows - delay, delay + 1, width), (width, width, 1))
+        self._window_row = (self._ext_starts[episode] + t).astype(INDEX)
+        self._x_row = (self._obs_starts[episode] + observed_index(t, self._shift)).astype(INDEX)
+        self._next_x_row = (self._obs_starts[episode] + observed_index(t + 1, self._shift)).astype(INDEX)
 
     def _states(self, episode: np.ndarray, t: np.ndarray) -> torch.Tensor:
-        """x_t for positions `episode` (into self.episodes) and steps `t`, gathered in one go."""
+        """x_t for positions `episode` (into self.episodes) and steps `t`, from first principles."""
         obs_rows = self._obs_starts[episode] + observed_index(t, self._shift)
         act_rows = self._ext_starts[episode][..., None] + action_window(t, self.delay)
-        state = self.observations[self._index(obs_rows)]
-        window = self.ext_actions[self._index(act_rows.reshape(-1))].reshape(
-            len(t), self.delay, self.data.act_dim
-        )
-        return augment(state, window)
+        state = self._gather(self.observations, self._index(obs_rows))
+        window = self._gather(self.ext_actions, self._index(act_rows.reshape(-1)))
+        return augment(state, window.reshape(len(t), self.delay, self.data.act_dim))
 
     def transitions(self, indices: np.ndarray) -> AugmentedBatch:
         """The transitions with the given indices in [0, num_transitions)."""
-        episode, t = self._step_episode[indices], self._step_t[indices]
-        both = self._states(np.concatenate([episode, episode]), np.concatenate([t, t + 1]))
-        rows = self._index(self._step_row[indices])
-        n = len(indices)
+        n, delay = len(indices), self.delay
+        rows = self._index(np.concatenate([self._x_row[indices], self._next_x_row[indices]]))
+        states = self._gather(self.observations, rows)
+        windows = self._gather(self._windows, self._index(self._window_row[indices]))
         return AugmentedBatch(
-            x=both[:n],
-            action=self.actions[rows],
-            reward=self.rewards[rows],
-            next_x=both[n:],
-            terminated=self.terminated[rows],
-            truncated=self.truncated[rows],
+            x=augment(states[:n], windows[:, :delay]),
+            next_x=augment(states[n:], windows[:, 1:]),
+            **self._step_fields(indices),
         )
 
     def sample(self, batch_size: int) -> AugmentedBatch:
@@ -172,29 +194,14 @@ class AugmentedSampler(_Sampler):
 class DelayedSampler(_Sampler):
     """Delayed-observation transitions (o_t, a_t, r_t, o_{t+1}), o_t = s_{t-D}, for the baselines."""
 
-    def __init__(
-        self,
-        data: DelayedDataset,
-        episodes: Sequence[int] | np.ndarray | None = None,
-        seed: int = 0,
-        device: str | torch.device = "cpu",
-        dtype: torch.dtype = torch.float32,
-    ) -> None:
-        super().__init__(data, episodes, seed, device, dtype)
-        self.actions = self._tensor(data.actions)
+    def _prepare(self, episode: np.ndarray, t: np.ndarray) -> None:
+        self._obs_row = (self._obs_starts[episode] + t).astype(INDEX)
 
     def transitions(self, indices: np.ndarray) -> DelayedBatch:
-        episode, t = self._step_episode[indices], self._step_t[indices]
-        obs_rows = self._obs_starts[episode] + t
-        rows = self._index(self._step_row[indices])
-        return DelayedBatch(
-            obs=self.observations[self._index(obs_rows)],
-            action=self.actions[rows],
-            reward=self.rewards[rows],
-            next_obs=self.observations[self._index(obs_rows + 1)],
-            terminated=self.terminated[rows],
-            truncated=self.truncated[rows],
-        )
+        n = len(indices)
+        rows = self._obs_row[indices]
+        obs = self._gather(self.observations, self._index(np.concatenate([rows, rows + 1])))
+        return DelayedBatch(obs=obs[:n], next_obs=obs[n:], **self._step_fields(indices))
 
     def sample(self, batch_size: int) -> DelayedBatch:
         return self.transitions(self.draw(batch_size))

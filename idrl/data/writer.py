@@ -22,6 +22,7 @@ import numpy as np
 from minari.data_collector import EpisodeBuffer
 from minari.namespace import create_namespace, list_local_namespaces
 
+from idrl import interrupt
 from idrl.data.format import (
     META_KEY,
     PRE_ACTIONS_ATTR,
@@ -167,6 +168,7 @@ def write_dataset(
             chunk.clear()
 
         for index, ep in enumerate(episodes):
+            interrupt.check()
             chunk.append(_buffer(index, ep))
             episode_attrs.append({PRE_ACTIONS_ATTR: ep.pre_actions, RETURN_ATTR: ep.ret})
             returns.append(ep.ret)
@@ -193,6 +195,7 @@ def write_dataset(
             config=config or {},
             git_commit=git_commit(),
         )
+        interrupt.check()
         dataset.storage.update_episode_metadata(episode_attrs)
         dataset.storage.update_metadata({META_KEY: meta.to_json()})
         # Minari wrote <tmp>/<id>/data; the dataset folder itself is what moves into place.
