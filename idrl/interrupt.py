@@ -1,28 +1,45 @@
-"""Reliable Ctrl-C and `kill`: a stop request is remembered, not only raised.
+"""Reliable Ctrl-C and `kill` during long writes.
 
 Python raises KeyboardInterrupt wherever the main thread happens to be; inside a finalizer (h5py
-runs many) the exception is printed and swallowed, and a run would carry on. The handler here also
-records the request, and long loops call `check()` at safe points, so the run always stops, and the
-atomic writers remove their temporary folders on the way out.
+runs many) the exception is printed and swallowed, and the run would carry on. Inside a
+`cooperative()` section the handler therefore only records the request, and the section's loops
+call `check()` at safe points, which raises; the atomic writers then remove their temporary
+folders on the way out. A second signal, or one outside such a section, raises at once.
 """
 
 from __future__ import annotations
 
+import contextlib
 import signal
 import threading
+from collections.abc import Iterator
 from types import FrameType
 
 _requested = threading.Event()
+_depth = 0
 
 
 def check() -> None:
-    """Raise KeyboardInterrupt if a stop was requested since `install()`."""
+    """Raise KeyboardInterrupt if a stop was requested."""
     if _requested.is_set():
         raise KeyboardInterrupt
 
 
+@contextlib.contextmanager
+def cooperative() -> Iterator[None]:
+    """A section whose loops call `check()`: a first signal is deferred to the next check."""
+    global _depth
+    _depth += 1
+    try:
+        yield
+    finally:
+        _depth -= 1
+
+
 def _handler(signum: int, frame: FrameType | None) -> None:
-    _requested.set()
+    if _depth and not _requested.is_set():
+        _requested.set()
+        return
     raise KeyboardInterrupt
 
 

@@ -140,9 +140,21 @@ def choose_episodes(num_episodes: int, k: int | None, seed: int = 0) -> np.ndarr
 
 
 def _open(folder: Path, name: str) -> h5py.File:
+    """Open read-only with small caches: every byte is read once, and HDF5's default metadata
+    cache (growing to 32 MB) and chunk caches would add half the data's size to peak memory."""
     file = folder / "data" / MAIN_FILE
+    fapl = h5py.h5p.create(h5py.h5p.FILE_ACCESS)
+    config = fapl.get_mdc_config()
+    config.set_initial_size, config.initial_size, config.min_size, config.max_size = (
+        True,
+        1 << 20,
+        1 << 20,
+        1 << 20,
+    )
+    fapl.set_mdc_config(config)
+    fapl.set_cache(0, 0, 0, 0.75)  # no chunk cache
     try:
-        return h5py.File(file, "r", rdcc_nbytes=0)  # each chunk is read once: no cache to fill
+        return h5py.File(h5py.h5f.open(str(file).encode(), h5py.h5f.ACC_RDONLY, fapl))
     except OSError as err:
         raise IdrlError(
             f"cannot open {file} ({err}): the file is missing, truncated or corrupt; re-collect or re-download {name}"
@@ -162,38 +174,22 @@ def load_dataset(ref: str | Path, root: str | Path | None = None) -> DelayedData
         ) from None
 
 
-def _open_arrays(group: h5py.Group) -> dict[str, h5py.h5d.DatasetID]:
-    """The episode's arrays through h5py's low-level API: ~15x cheaper than ``group[name]``."""
-    names = ("observations", *STEP_KEYS)  # the true states are checked and read by `oracle_states`
-    return {name: h5py.h5d.open(group.id, name.encode()) for name in names}
-
-
 def _read(file: h5py.File, folder: Path, name: str, raw: dict, meta: DatasetMeta) -> DelayedDataset:
     n_episodes = int(raw.get("total_episodes", -1))
     groups = [f"episode_{e}" for e in range(n_episodes)]
     if n_episodes < 1 or any(g not in file for g in groups):
         raise IdrlError(f"{name}: metadata announces {n_episodes} episodes but the file holds {len(file)}")
-    # Pass 1, shapes only. Arrays are opened per episode and dropped after use: open datasets keep
-    # chunk caches, which for a whole dataset would cost several times its size in memory.
-    shapes = [{key: tuple(dset.shape) for key, dset in _open_arrays(file[g]).items()} for g in groups]
-    if any(len(shape["observations"]) != 2 or len(shape["actions"]) != 2 for shape in shapes):
-        raise IdrlError(f"{name}: observations and actions must be 2-D arrays")
-    obs_dim, act_dim = shapes[0]["observations"][1], shapes[0]["actions"][1]
-    lengths = np.array([shape["actions"][0] for shape in shapes], dtype=np.int64)
-    for e, (shape, t) in enumerate(zip(shapes, lengths, strict=True)):
-        want = {"observations": (t + 1, obs_dim), "actions": (t, act_dim)}
-        for key, got in shape.items():
-            if got != want.get(key, (t,)):
-                raise IdrlError(
-                    f"{name}: episode {e} has {key} of shape {got}, expected {want.get(key, (t,))} (inconsistent shapes)"
-                )
-        if t < 1:
-            raise IdrlError(f"{name}: episode {e} has no steps")
+    # Pass 1 opens only `actions`, for the lengths; pass 2 checks each array's shape as it reads it.
+    # Arrays are opened per episode and dropped after use (open datasets hold HDF5 memory).
+    shapes = [h5py.h5d.open(file[g].id, b"actions").shape for g in groups]
+    if any(len(shape) != 2 for shape in shapes):
+        raise IdrlError(f"{name}: actions must be 2-D arrays (steps, action dims)")
+    act_dim = shapes[0][1]
+    obs_dim = file[f"{groups[0]}/observations"].shape[-1]
+    lengths = np.array([shape[0] for shape in shapes], dtype=np.int64)
+    if lengths.min() < 1:
+        raise IdrlError(f"{name}: episode {int(lengths.argmin())} has no steps")
     steps, obs_rows = int(lengths.sum()), int(lengths.sum() + n_episodes)
-    if steps != meta.num_steps or n_episodes != meta.num_episodes:
-        raise IdrlError(
-            f"{name}: holds {n_episodes} episodes / {steps} steps, its idrl metadata says {meta.num_episodes} / {meta.num_steps}"
-        )
     step_starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
     obs_starts = step_starts + np.arange(n_episodes)
     observations = np.empty((obs_rows, obs_dim), dtype=file[f"{groups[0]}/observations"].dtype)
@@ -207,15 +203,23 @@ def _read(file: h5py.File, folder: Path, name: str, raw: dict, meta: DatasetMeta
     pre_actions = np.empty((n_episodes, meta.delay, act_dim), dtype=actions.dtype)
     for e, g in enumerate(groups):  # pass 2: whole-dataset reads into row ranges of the flat arrays
         group = file[g]
-        arrays = _open_arrays(group)
         o, s, t = obs_starts[e], step_starts[e], lengths[e]
-        arrays["observations"].read(h5py.h5s.ALL, h5py.h5s.ALL, observations[o : o + t + 1])
-        for key, out in flat.items():
-            arrays[key].read(h5py.h5s.ALL, h5py.h5s.ALL, out[s : s + t])
+        targets = {"observations": observations[o : o + t + 1], **{k: v[s : s + t] for k, v in flat.items()}}
+        for key, out in targets.items():
+            dset = h5py.h5d.open(group.id, key.encode())
+            if dset.shape != out.shape:
+                raise IdrlError(
+                    f"{name}: episode {e} has {key} of shape {dset.shape}, expected {out.shape} (inconsistent shapes)"
+                )
+            dset.read(h5py.h5s.ALL, h5py.h5s.ALL, out)
         pre = group.attrs.get(PRE_ACTIONS_ATTR)
         if pre is None or np.shape(pre) != (meta.delay, act_dim):
             raise IdrlError(f"{name}: episode {e} lacks its ({meta.delay}, {act_dim}) pre-episode actions")
         pre_actions[e] = pre
+    if steps != meta.num_steps or n_episodes != meta.num_episodes:
+        raise IdrlError(
+            f"{name}: holds {n_episodes} episodes / {steps} steps, its idrl metadata says {meta.num_episodes} / {meta.num_steps}"
+        )
     return DelayedDataset(
         name=name,
         path=folder,

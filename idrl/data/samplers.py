@@ -83,9 +83,10 @@ class _Sampler:
         self.truncated = self._shared(data.truncations)
         lengths = data.lengths[self.episodes]
         # For every drawable step: its episode (a position in self.episodes) and its t.
-        episode = np.repeat(np.arange(len(self.episodes)), lengths)
-        t = np.arange(int(lengths.sum())) - np.repeat(np.cumsum(lengths) - lengths, lengths)
-        self._step_row = (data.step_starts[self.episodes][episode] + t).astype(INDEX)
+        episode = np.repeat(np.arange(len(self.episodes), dtype=INDEX), lengths)
+        t = np.arange(int(lengths.sum()), dtype=INDEX)
+        t -= np.repeat((np.cumsum(lengths) - lengths).astype(INDEX), lengths)
+        self._step_row = data.step_starts[self.episodes].astype(INDEX)[episode] + t
         self._prepare(episode, t)
 
     def _prepare(self, episode: np.ndarray, t: np.ndarray) -> None:
@@ -145,22 +146,22 @@ class AugmentedSampler(_Sampler):
     def _prepare(self, episode: np.ndarray, t: np.ndarray) -> None:
         data, delay = self.data, self.delay
         lengths = data.lengths[self.episodes]
-        self._ext_starts = np.cumsum(lengths + delay) - (lengths + delay)
+        self._ext_starts = (np.cumsum(lengths + delay) - (lengths + delay)).astype(INDEX)
         ext = np.zeros((int((lengths + delay).sum()), data.act_dim), dtype=data.actions.dtype)
-        ext[self._ext_starts[episode] + delay + t] = data.actions[self._step_row]
-        if data.delay:  # slots older than the dataset's own D pre-episode actions stay zero
-            slots = np.arange(self._shift, delay)
-            ext[(self._ext_starts[:, None] + slots).ravel()] = data.pre_actions[self.episodes].reshape(
-                -1, data.act_dim
-            )
+        pre = data.pre_actions[self.episodes]
+        for i, e in enumerate(self.episodes):  # per episode, not per step: slices, no temporaries
+            start, row, length = self._ext_starts[i], data.step_starts[e], data.lengths[e]
+            ext[start + self._shift : start + delay] = pre[i]  # older slots than the data's D stay zero
+            ext[start + delay : start + delay + length] = data.actions[row : row + length]
         self.ext_actions = self._shared(ext)
         # Row k of this view is action_window(k, D + 1) = e[k : k + D + 1], without a copy: x_t and
         # x_{t+1} share D of their D + 1 actions, so one window row serves both.
         rows, width = ext.shape
         self._windows = self.ext_actions.as_strided((rows - delay, delay + 1, width), (width, width, 1))
-        self._window_row = (self._ext_starts[episode] + t).astype(INDEX)
-        self._x_row = (self._obs_starts[episode] + observed_index(t, self._shift)).astype(INDEX)
-        self._next_x_row = (self._obs_starts[episode] + observed_index(t + 1, self._shift)).astype(INDEX)
+        obs_starts = self._obs_starts.astype(INDEX)[episode]
+        self._window_row = self._ext_starts[episode] + t
+        self._x_row = obs_starts + observed_index(t, self._shift)
+        self._next_x_row = obs_starts + observed_index(t + 1, self._shift)
 
     def _states(self, episode: np.ndarray, t: np.ndarray) -> torch.Tensor:
         """x_t for positions `episode` (into self.episodes) and steps `t`, from first principles."""
@@ -195,7 +196,7 @@ class DelayedSampler(_Sampler):
     """Delayed-observation transitions (o_t, a_t, r_t, o_{t+1}), o_t = s_{t-D}, for the baselines."""
 
     def _prepare(self, episode: np.ndarray, t: np.ndarray) -> None:
-        self._obs_row = (self._obs_starts[episode] + t).astype(INDEX)
+        self._obs_row = self._obs_starts.astype(INDEX)[episode] + t
 
     def transitions(self, indices: np.ndarray) -> DelayedBatch:
         n = len(indices)

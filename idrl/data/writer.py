@@ -140,7 +140,7 @@ def write_dataset(
     with minari_root(root):
         if namespace not in list_local_namespaces():  # outside the temporary folder: harmless
             create_namespace(namespace)
-    with atomic_dir(target, replace=True) as tmp:
+    with atomic_dir(target, replace=True) as tmp, interrupt.cooperative():
         returns: list[float] = []
         steps = 0
         dataset: minari.MinariDataset | None = None
