@@ -149,7 +149,11 @@ def main() -> None:
     parser.add_argument("--iters", type=int, default=5000)
     parser.add_argument("--measure", choices=["idrl", "plain"], help=argparse.SUPPRESS)
     parser.add_argument("--root", type=Path, help=argparse.SUPPRESS)
+    parser.add_argument("--render", type=Path, help="rebuild the Markdown summary of an existing result file")
     args = parser.parse_args()
+    if args.render:
+        args.render.with_suffix(".md").write_text(render(json.loads(args.render.read_text())))
+        return
     if args.measure:
         print(json.dumps(measure(args.measure, args.root, args.iters)))
         return
@@ -205,7 +209,36 @@ def main() -> None:
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
-    print(f"wrote {args.out}")
+    args.out.with_suffix(".md").write_text(render(result))
+    print(f"wrote {args.out} and {args.out.with_suffix('.md')}")
+
+
+def render(result: dict) -> str:
+    """The Markdown summary of a result file (``--render FILE`` rebuilds it without rerunning)."""
+    d, hw = result["dataset"], result["hardware"]
+    lines = [
+        "# Loader benchmark",
+        "",
+        f"Written by `bench/loader.py` from `{result['command']}` at commit `{result['git_commit']}`.",
+        f"Hardware: {hw['cpu']}, {hw['cores']} cores, {hw['memory_gib']} GiB; torch threads: {result['torch_threads']}.",
+        f"Dataset: {d['episodes']} episodes x {d['steps_per_episode']} steps, observation {d['obs_dim']}, "
+        f"action {d['act_dim']}, delay {d['delay']}; raw arrays {d['raw_arrays_mb']:.1f} MiB; seed {result['seed']}.",
+        "",
+        "| method | load (s) | load + sampler ready (s) | batches of 256 / s | peak memory above baseline (MiB) |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for r in result["runs"]:
+        lines.append(
+            f"| {r['method']} | {r['load_s']:.2f} | {r['ready_s']:.2f} | {r['batches_per_s']:.0f} | "
+            f"{r['peak_mb_above_baseline']:.0f} |"
+        )
+    lines += [
+        "",
+        "Goals (issue 2): "
+        + ", ".join(f"{k}: {'met' if v else 'MISSED'}" for k, v in result["goals"].items()),
+    ]
+    lines += ["", f"Software: {json.dumps(result['software'])}", ""]
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":
