@@ -53,3 +53,10 @@ def test_sampling_stays_inside_the_chosen_episodes(data) -> None:
     }
     batch = sampler.sample(200)
     assert all(tuple(row.tolist()) in allowed for row in batch.x)
+
+
+def test_public_api() -> None:
+    import idrl
+
+    for name in idrl.__all__:
+        assert getattr(idrl, name) is not None
