@@ -130,6 +130,7 @@ class DelayLine:
         self._states: list[np.ndarray] = []
         self._actions: list[np.ndarray] = []
         self._action_shape: tuple[int, ...] = ()
+        self._pre_dtype = np.dtype(np.float32)
 
     def reset(self, state: np.ndarray, pre_actions: np.ndarray) -> None:
         """Start an episode at s_0 with the given (D, |A|) pre-episode actions."""

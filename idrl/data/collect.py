@@ -34,9 +34,10 @@ class CollectConfig:
 
 def resolve_policy(config: CollectConfig) -> tuple[Policy, PreActions]:
     """The acting policy and the pre-episode convention; `IdrlError` if the policy does not fit."""
-    env = make_env(config.env_id, config.delay)
+    with make_env(config.env_id, config.delay) as env:
+        observation_space, action_space = env.observation_space, env.action_space
     if config.policy == "random":
-        return RandomPolicy(env.action_space), parse_pre_actions(config.pre_actions or "zeros")
+        return RandomPolicy(action_space), parse_pre_actions(config.pre_actions or "zeros")
     policy = load_policy(config.policy)
     spec = policy.spec
     if spec.env_id != config.env_id:
@@ -47,10 +48,10 @@ def resolve_policy(config: CollectConfig) -> tuple[Policy, PreActions]:
         raise IdrlError(
             f"the policy at {config.policy} acts under delay {spec.delay}, not {config.delay}: pass --delay {spec.delay}"
         )
-    expected = env.observation_space.shape[0] + (
-        spec.delay * env.action_space.shape[0] if policy.observation is ObservationMode.AUGMENTED else 0
+    expected = observation_space.shape[0] + (
+        spec.delay * action_space.shape[0] if policy.observation is ObservationMode.AUGMENTED else 0
     )
-    if spec.obs_dim != expected or spec.act_dim != env.action_space.shape[0]:
+    if spec.obs_dim != expected or spec.act_dim != action_space.shape[0]:
         raise IdrlError(
             f"the policy at {config.policy} has input/output sizes that do not fit {config.env_id}"
         )

@@ -136,11 +136,11 @@ def write_dataset(
             f"dataset {dataset_id} already exists at {target}: pass --force to replace it, or bump -vN"
         )
     namespace = minari.dataset.minari_dataset.parse_dataset_id(dataset_id)[0]
-    env = make_env(env_id, delay, observation="delayed", pre_actions=pre_actions.value)
     with minari_root(root):
         if namespace not in list_local_namespaces():  # outside the temporary folder: harmless
             create_namespace(namespace)
-    with atomic_dir(target, replace=True) as tmp, interrupt.cooperative():
+    env = make_env(env_id, delay, observation="delayed", pre_actions=pre_actions.value)  # for the env spec
+    with env, atomic_dir(target, replace=True) as tmp, interrupt.cooperative():
         returns: list[float] = []
         steps = 0
         dataset: minari.MinariDataset | None = None
@@ -202,5 +202,4 @@ def write_dataset(
         for item in (tmp / dataset_id).iterdir():
             shutil.move(str(item), tmp / item.name)
         shutil.rmtree(tmp / dataset_id.split("/")[0])
-    env.close()
     return target
