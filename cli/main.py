@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import shlex
 import sys
+from pathlib import Path
 
 import click
 
@@ -50,6 +51,38 @@ def collect(quiet: bool, **options: object) -> None:
 
     path = run(CollectConfig(**options), progress=not quiet, command=_command_line())
     click.echo(f"wrote {path}")
+
+
+@cli.group()
+def expert() -> None:
+    """Train delayed experts: the delay-free SAC teacher, then VDPO per delay."""
+
+
+@expert.command("teacher")
+@click.option("--env", "env_id", default="InvertedPendulum-v4", show_default=True, help="Gymnasium task id.")
+@click.option("--steps", type=int, default=None, help="Environment steps [default: the task's budget].")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--eval-every", type=int, default=10_000, show_default=True)
+@click.option("--checkpoint-every", type=int, default=20_000, show_default=True)
+@click.option("--threads", type=int, default=1, show_default=True, help="Torch threads (1 is fastest here).")
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False),
+    default=None,
+    help="Run folder [default: runs/experts/<task>/teacher-s<seed>].",
+)
+@click.option("--resume", is_flag=True, help="Continue the run in --out from its checkpoint.")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+def expert_teacher(env_id: str, out: str | None, resume: bool, quiet: bool, **options: object) -> None:
+    """Train the delay-free SAC teacher of a task (shared by all its delays)."""
+    from idrl.envs import check_env_id
+    from idrl.experts.teacher import TeacherConfig, train_teacher
+
+    check_env_id(env_id)
+    config = TeacherConfig(env_id=env_id, **options)
+    run_dir = Path(out) if out else Path("runs/experts") / env_id.lower() / f"teacher-s{config.seed}"
+    result = train_teacher(config, run_dir, resume=resume, progress=not quiet)
+    click.echo(f"teacher {env_id}: validation return {result['final_validation_return']:.1f} -> {run_dir}")
 
 
 @cli.group()

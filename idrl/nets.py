@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import nn
 
@@ -47,3 +49,26 @@ class SquashedGaussianActor(nn.Module):
         """The deterministic action used for evaluation and for collecting demonstrations."""
         mean, _ = self.distribution_params(obs)
         return torch.tanh(mean) * self.action_scale + self.action_bias
+
+    def sample(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """A reparameterised action and its log-probability (with the tanh change of variables)."""
+        mean, log_std = self.distribution_params(obs)
+        std = log_std.exp()
+        pre_tanh = mean + std * torch.randn_like(mean)
+        squashed = torch.tanh(pre_tanh)
+        log_prob = (-0.5 * ((pre_tanh - mean) / std) ** 2 - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
+        log_prob = log_prob - torch.log(self.action_scale * (1 - squashed.pow(2)) + 1e-6).sum(-1)
+        return squashed * self.action_scale + self.action_bias, log_prob
+
+
+class TwinQ(nn.Module):
+    """Two independent Q-networks on (observation, action), as in SAC and TD3."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: tuple[int, ...]) -> None:
+        super().__init__()
+        self.q1 = mlp(obs_dim + act_dim, 1, hidden)
+        self.q2 = mlp(obs_dim + act_dim, 1, hidden)
+
+    def forward(self, obs: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        x = torch.cat([obs, action], dim=-1)
+        return self.q1(x).squeeze(-1), self.q2(x).squeeze(-1)

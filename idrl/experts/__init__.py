@@ -1,0 +1,1 @@
+"""Delayed experts: the delay-free SAC teacher and the VDPO delayed expert distilled from it."""

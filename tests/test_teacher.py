@@ -1,0 +1,73 @@
+"""The SAC teacher: it learns on an easy task, and a resumed run equals an uninterrupted one."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from idrl.errors import IdrlError
+from idrl.experts.teacher import TeacherConfig, train_teacher
+from idrl.policy import load_policy
+from idrl.train.replay import ReplayBuffer
+from idrl.train.sac import SACConfig
+
+TINY = SACConfig(hidden=(32, 32), learning_starts=100, batch_size=32, buffer_size=5000)
+
+
+def tiny(steps: int) -> TeacherConfig:
+    return TeacherConfig(
+        env_id="Pendulum-v1", steps=steps, eval_every=200, eval_episodes=2, checkpoint_every=100, sac=TINY
+    )
+
+
+def test_n_step_returns_stop_at_episode_ends() -> None:
+    buf = ReplayBuffer(100, 1, 1, n_step=3, gamma=0.5)
+    obs = [np.array([float(i)]) for i in range(6)]
+    for i in range(4):
+        buf.add(obs[i], np.zeros(1), 1.0, obs[i + 1], terminated=i == 3, truncated=False)
+    # rows: t=0 (3 steps), then the episode ends at t=3: t=1 (3 steps), t=2 (2 steps), t=3 (1 step)
+    np.testing.assert_allclose(buf.rewards[:4], [1.75, 1.75, 1.5, 1.0])
+    np.testing.assert_allclose(buf.discounts[:4], [0.125, 0.125, 0.25, 0.5])
+    np.testing.assert_array_equal(buf.dones[:4], [0, 1, 1, 1])
+    np.testing.assert_array_equal(buf.next_obs[:4, 0], [3, 4, 4, 4])
+    buf.add(obs[0], np.zeros(1), 1.0, obs[1], terminated=False, truncated=True)
+    assert buf.dones[4] == 0 and buf.discounts[4] == 0.5  # a time limit bootstraps
+
+
+def test_resume_repeats_the_run_exactly(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    straight = train_teacher(tiny(600), tmp_path / "straight", progress=False)
+    train_teacher(tiny(300), tmp_path / "resumed", progress=False)
+    resumed = train_teacher(tiny(600), tmp_path / "resumed", resume=True, progress=False)
+    a = load_policy(tmp_path / "straight" / "policy").actor.state_dict()
+    b = load_policy(tmp_path / "resumed" / "policy").actor.state_dict()
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert straight["final_validation_return"] == resumed["final_validation_return"]
+    rows = [json.loads(line) for line in (tmp_path / "resumed" / "metrics.jsonl").read_text().splitlines()]
+    steps = [r["step"] for r in rows if "train/episode_return" in r]
+    assert steps == sorted(steps) and len(steps) == len(set(steps))  # no duplicated rows after resume
+
+
+def test_refuses_to_overwrite_or_resume_nothing(tmp_path: Path) -> None:
+    with pytest.raises(IdrlError, match="nothing to resume"):
+        train_teacher(tiny(200), tmp_path / "none", resume=True, progress=False)
+    train_teacher(tiny(200), tmp_path / "run", progress=False)
+    with pytest.raises(IdrlError, match="already holds a run"):
+        train_teacher(tiny(200), tmp_path / "run", progress=False)
+
+
+def test_learns_pendulum(tmp_path: Path) -> None:
+    """A few thousand steps lift Pendulum far above a random policy (about -1200)."""
+    cfg = TeacherConfig(
+        env_id="Pendulum-v1",
+        steps=4000,
+        eval_every=4000,
+        eval_episodes=3,
+        checkpoint_every=10_000,
+        sac=SACConfig(hidden=(64, 64), learning_starts=500),
+    )
+    result = train_teacher(cfg, tmp_path / "learn", progress=False)
+    assert result["final_validation_return"] > -600
