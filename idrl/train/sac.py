@@ -92,6 +92,7 @@ class SAC(nn.Module):
         metrics = {"critic_loss": critic_loss.item(), "q": q1.mean().item()}
 
         if step % cfg.policy_frequency == 0:
+            self.critic.requires_grad_(False)  # the actor step needs dQ/da only, not critic weight grads
             for _ in range(cfg.policy_frequency):
                 action, log_prob = self.actor.sample(batch["obs"])
                 q1_pi, q2_pi = self.critic(batch["obs"], action)
@@ -103,6 +104,7 @@ class SAC(nn.Module):
                 self.alpha_opt.zero_grad()
                 alpha_loss.backward()
                 self.alpha_opt.step()
+            self.critic.requires_grad_(True)
             metrics.update(
                 actor_loss=actor_loss.item(), alpha=self.alpha.item(), entropy=-log_prob.mean().item()
             )
