@@ -1,0 +1,191 @@
+"""The one online loop: interact, update, evaluate, checkpoint, log. Every online trainer plugs an `Agent` in.
+
+A run folder holds ``config.json`` (the full config: the run can be repeated from it),
+``metrics.jsonl``, TensorBoard events in ``tb/``, ``checkpoint.pt``, ``policy/`` (the last
+policy), ``best/`` (the best on validation seeds) and ``result.json``.
+
+Checkpoints are written between episodes only, after the next episode's reset seed is fixed, so a
+resumed run repeats the stopped one step for step (tested), and resuming a finished run with a
+larger step budget continues it as if it had never stopped. Training episode i of seed s is reset
+with seed ``s * 1_000_000 + i``; validation episodes use the evaluator's own seeds, and reported
+figures (expert cards) come from yet another seed set, so nothing reported was selected on.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from idrl import interrupt
+from idrl.delay import parse_pre_actions
+from idrl.envs import make_env
+from idrl.errors import IdrlError
+from idrl.policy import ActorPolicy, save_policy
+from idrl.train.checkpoint import load_checkpoint, restore_rng, rng_state, save_checkpoint
+from idrl.train.evaluate import evaluate
+from idrl.train.logger import RunLogger
+
+TRAIN_SEED_STRIDE = 1_000_000
+VALIDATION_SEED = 1  # the periodic evaluation's seed set; reports use others
+
+
+class Agent(Protocol):
+    """What the loop needs of a trainer."""
+
+    def act(self, obs: np.ndarray, step: int, rng: np.random.Generator) -> np.ndarray:
+        """The exploration action for one observation."""
+        ...
+
+    def observe(
+        self,
+        obs: np.ndarray,
+        action: np.ndarray,
+        reward: float,
+        next_obs: np.ndarray,
+        terminated: bool,
+        truncated: bool,
+        info: dict[str, Any],
+    ) -> None:
+        """Record one environment step."""
+        ...
+
+    def update(self, step: int, rng: np.random.Generator) -> dict[str, float] | None:
+        """Learn after environment step `step`; metrics to log, if any."""
+        ...
+
+    def policy(self) -> ActorPolicy:
+        """A deterministic snapshot of the acting policy, for evaluation and export."""
+        ...
+
+    def state_dict(self) -> dict[str, object]: ...
+
+    def load_state_dict(self, state: dict[str, object]) -> None: ...
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """Where and how long an agent interacts."""
+
+    env_id: str
+    delay: int
+    observation: str  # "delayed" or "augmented", as the agent acts
+    pre_actions: str
+    steps: int
+    seed: int
+    eval_every: int
+    eval_episodes: int
+    checkpoint_every: int
+    log_every: int = 1000
+
+
+def prepare_run_dir(run_dir: Path, config_json: dict[str, Any], resume: bool) -> None:
+    """Refuse to clobber a run or to resume a different one; write config.json."""
+    ckpt = run_dir / "checkpoint.pt"
+    config_json = json.loads(json.dumps(config_json))  # tuples as lists, as they come back from disk
+    if resume:
+        if not ckpt.exists():
+            raise IdrlError(f"nothing to resume in {run_dir}: no checkpoint.pt; drop --resume to start")
+        saved = json.loads((run_dir / "config.json").read_text())
+        if {**saved, "steps": None} != {**config_json, "steps": None}:
+            raise IdrlError(
+                f"{run_dir} was started with another config; resume with the same options (only --steps may change)"
+            )
+    elif ckpt.exists() or (run_dir / "result.json").exists():
+        raise IdrlError(
+            f"{run_dir} already holds a run: pass --resume to continue it, or choose another --out"
+        )
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "config.json").write_text(json.dumps(config_json, indent=2))
+
+
+def run_loop(
+    agent: Agent,
+    loop: LoopConfig,
+    run_dir: Path,
+    resume: bool = False,
+    progress: bool = True,
+    desc: str = "train",
+    on_eval: Callable[[int, float], None] | None = None,
+) -> dict[str, Any]:
+    """Run `agent` for `loop.steps` environment steps in `run_dir`; return result.json's content."""
+    pre_actions = parse_pre_actions(loop.pre_actions)
+    env = make_env(loop.env_id, loop.delay, observation=loop.observation, pre_actions=pre_actions.value)
+    rng = np.random.default_rng(loop.seed)
+    step, episode, best, wall = 0, 0, -np.inf, 0.0
+    ckpt_path = run_dir / "checkpoint.pt"
+    if resume:
+        state = load_checkpoint(ckpt_path)
+        agent.load_state_dict(state)
+        restore_rng(rng, state["rng"])
+        step, episode, best, wall = state["step"], state["episode"], state["best"], state["wall_s"]
+    logger = RunLogger(run_dir, resume_step=step if resume else None)
+    started = time.perf_counter()
+    last_ckpt, ep_ret, ep_len, last_eval = step, 0.0, 0, float("nan")
+    obs, _ = env.reset(seed=loop.seed * TRAIN_SEED_STRIDE + episode)
+    bar = tqdm(total=loop.steps, initial=step, unit="step", disable=not progress, desc=desc)
+    with interrupt.cooperative():
+        while step < loop.steps:
+            interrupt.check()
+            action = agent.act(obs, step, rng)
+            next_obs, reward, terminated, truncated, info = env.step(action)
+            agent.observe(obs, action, float(reward), next_obs, terminated, truncated, info)
+            obs, ep_ret, ep_len, step = next_obs, ep_ret + float(reward), ep_len + 1, step + 1
+            bar.update()
+            metrics = agent.update(step, rng)
+            if metrics and step % loop.log_every == 0:
+                logger.log(step, **{f"train/{k}": v for k, v in metrics.items()})
+            if step % loop.eval_every == 0 or step == loop.steps:
+                policy = agent.policy()
+                result = evaluate(
+                    policy, loop.env_id, loop.delay, loop.eval_episodes, VALIDATION_SEED, pre_actions
+                )
+                last_eval = result.mean
+                logger.log(step, **{"eval/return": result.mean, "eval/return_std": result.std})
+                if result.mean > best:
+                    best = result.mean
+                    save_policy(policy, run_dir / "best")
+                if on_eval:
+                    on_eval(step, result.mean)
+                bar.set_postfix(eval=f"{last_eval:.1f}", ret=f"{ep_ret:.1f}", refresh=False)
+            if terminated or truncated:
+                logger.log(step, **{"train/episode_return": ep_ret, "train/episode_length": ep_len})
+                episode += 1
+                ep_ret, ep_len = 0.0, 0
+                obs, _ = env.reset(seed=loop.seed * TRAIN_SEED_STRIDE + episode)
+                if step - last_ckpt >= loop.checkpoint_every:
+                    save_checkpoint(
+                        {
+                            **agent.state_dict(),
+                            "rng": rng_state(rng),
+                            "step": step,
+                            "episode": episode,
+                            "best": best,
+                            "wall_s": wall + time.perf_counter() - started,
+                        },
+                        ckpt_path,
+                    )
+                    last_ckpt = step
+    bar.close()
+    logger.close()
+    env.close()
+    save_policy(agent.policy(), run_dir / "policy")
+    result = {
+        "env_id": loop.env_id,
+        "delay": loop.delay,
+        "steps": step,
+        "seed": loop.seed,
+        "final_validation_return": last_eval,
+        "best_validation_return": best,
+        "wall_s": wall + time.perf_counter() - started,
+        "torch_threads": torch.get_num_threads(),
+    }
+    (run_dir / "result.json").write_text(json.dumps(result, indent=2))
+    return result
