@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import resource
 import subprocess
 import sys
@@ -136,13 +135,6 @@ def measure(method: str, root: Path, iters: int) -> dict:
     }
 
 
-def hardware() -> dict:
-    with open("/proc/cpuinfo") as f:
-        cpu = next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")), "?")
-    mem = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30
-    return {"cpu": cpu, "cores": os.cpu_count(), "memory_gib": round(mem, 1), "platform": platform.platform()}
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--out", type=Path, default=Path("results/bench-loader.json"))
@@ -158,7 +150,7 @@ def main() -> None:
         print(json.dumps(measure(args.measure, args.root, args.iters)))
         return
 
-    from idrl.data.writer import git_commit, software_versions
+    from idrl.provenance import git_commit, hardware, software_versions
 
     with tempfile.TemporaryDirectory(prefix="idrl-bench-") as tmp:
         root = Path(tmp)

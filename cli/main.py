@@ -29,7 +29,12 @@ def cli() -> None:
 @click.option("--env", "env_id", default="InvertedPendulum-v4", show_default=True, help="Gymnasium task id.")
 @click.option("--delay", type=int, default=5, show_default=True, help="Constant observation delay D (steps).")
 @click.option("--n", "n_episodes", type=int, default=10, show_default=True, help="Number of episodes.")
-@click.option("--policy", default="random", show_default=True, help="'random' or a policy folder.")
+@click.option(
+    "--policy",
+    default="expert",
+    show_default=True,
+    help="'expert' (the shipped one), 'random' or a policy folder.",
+)
 @click.option("--seed", type=int, default=0, show_default=True, help="Episode i is reset with seed + i.")
 @click.option(
     "--num-envs", type=int, default=1, show_default=True, help="Vector environments stepped together."
@@ -83,6 +88,92 @@ def expert_teacher(env_id: str, out: str | None, resume: bool, quiet: bool, **op
     run_dir = Path(out) if out else Path("runs/experts") / env_id.lower() / f"teacher-s{config.seed}"
     result = train_teacher(config, run_dir, resume=resume, progress=not quiet)
     click.echo(f"teacher {env_id}: validation return {result['final_validation_return']:.1f} -> {run_dir}")
+
+
+@expert.command("train")
+@click.option("--env", "env_id", default="InvertedPendulum-v4", show_default=True, help="Gymnasium task id.")
+@click.option("--delay", type=int, required=True, help="Constant observation delay D (steps).")
+@click.option("--steps", type=int, default=200_000, show_default=True, help="VDPO environment steps.")
+@click.option("--teacher-steps", type=int, default=None, help="Teacher steps [default: the task's budget].")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--eval-every", type=int, default=10_000, show_default=True)
+@click.option("--threads", type=int, default=1, show_default=True, help="Torch threads (1 is fastest here).")
+@click.option("--root", type=click.Path(file_okay=False), default="runs/experts", show_default=True)
+@click.option("--resume", is_flag=True, help="Continue stopped runs from their checkpoints.")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+def expert_train(
+    env_id: str, delay: int, steps: int, teacher_steps: int | None, seed: int, eval_every: int, threads: int,
+    root: str, resume: bool, quiet: bool,
+) -> None:  # fmt: skip
+    """Train the task's teacher (once, shared by all delays) and the VDPO expert for DELAY."""
+    from idrl.delay import check_delay
+    from idrl.envs import check_env_id
+    from idrl.experts.teacher import TeacherConfig, train_teacher
+    from idrl.experts.vdpo import VDPOConfig, train_vdpo
+
+    check_env_id(env_id)
+    check_delay(delay)
+    task_dir = Path(root) / env_id.lower()
+    teacher_dir = task_dir / f"teacher-s{seed}"
+    if not (teacher_dir / "result.json").exists():
+        teacher = TeacherConfig(
+            env_id=env_id, steps=teacher_steps, seed=seed, eval_every=eval_every, threads=threads
+        )
+        train_teacher(
+            teacher, teacher_dir, resume=(teacher_dir / "checkpoint.pt").exists(), progress=not quiet
+        )
+    run_dir = task_dir / f"vdpo-d{delay}-s{seed}"
+    config = VDPOConfig(
+        env_id=env_id, delay=delay, teacher=str(teacher_dir / "best"), steps=steps, seed=seed,
+        eval_every=eval_every, threads=threads,
+    )  # fmt: skip
+    result = train_vdpo(config, run_dir, resume=resume, progress=not quiet)
+    click.echo(
+        f"vdpo {env_id} D={delay}: validation return {result['final_validation_return']:.1f} -> {run_dir}"
+    )
+
+
+@expert.command("eval")
+@click.option("--policy", "policy_path", required=True, help="A policy folder (or a zoo entry).")
+@click.option("--episodes", type=int, default=20, show_default=True)
+def expert_eval(policy_path: str, episodes: int) -> None:
+    """Mean and std return over deterministic episodes in the policy's delayed task (report seeds)."""
+    from idrl.experts.zoo import evaluate_policy
+    from idrl.policy import load_policy
+
+    policy = load_policy(policy_path)
+    result = evaluate_policy(policy, episodes)
+    spec = policy.spec
+    click.echo(
+        f"{spec.name} {spec.env_id} D={spec.delay}: return {result['return_mean']:.2f} +- {result['return_std']:.2f} "
+        f"over {episodes} episodes"
+    )
+
+
+@expert.command("ship")
+@click.argument("run_dir", type=click.Path(exists=True, file_okay=False))
+@click.option("--teacher", "teacher_dir", required=True, type=click.Path(exists=True, file_okay=False))
+def expert_ship(run_dir: str, teacher_dir: str) -> None:
+    """Evaluate a finished VDPO run on the report seeds and add it, with its card, to the zoo."""
+    from idrl.experts.zoo import ship
+
+    entry = ship(Path(run_dir), Path(teacher_dir))
+    ev = entry.card["evaluation"]
+    click.echo(
+        f"shipped {entry.env_id} D={entry.delay}: {ev['return_mean']:.2f} +- {ev['return_std']:.2f} -> {entry.path}"
+    )
+
+
+@expert.command("list")
+def expert_list() -> None:
+    """The shipped experts."""
+    from idrl.experts.zoo import list_experts
+
+    for e in list_experts():
+        ev = e.card["evaluation"]
+        click.echo(
+            f"{e.env_id:22s} D={e.delay:<3d} return {ev['return_mean']:9.2f} +- {ev['return_std']:7.2f}  {e.path}"
+        )
 
 
 @cli.group()

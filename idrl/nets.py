@@ -39,11 +39,19 @@ class SquashedGaussianActor(nn.Module):
         self.register_buffer("action_scale", (action_high - action_low) / 2)
         self.register_buffer("action_bias", (action_high + action_low) / 2)
 
-    def distribution_params(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Mean and log-std of the pre-tanh Gaussian."""
-        mean, raw = self.trunk(obs).chunk(2, dim=-1)
+    def features(self, obs: torch.Tensor) -> torch.Tensor:
+        """The last hidden layer (auxiliary heads, such as VDPO's belief, attach here)."""
+        return self.trunk[:-1](obs)
+
+    def head(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Mean and log-std of the pre-tanh Gaussian from the last hidden layer."""
+        mean, raw = self.trunk[-1](features).chunk(2, dim=-1)
         log_std = LOG_STD_MIN + 0.5 * (LOG_STD_MAX - LOG_STD_MIN) * (torch.tanh(raw) + 1)
         return mean, log_std
+
+    def distribution_params(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Mean and log-std of the pre-tanh Gaussian."""
+        return self.head(self.features(obs))
 
     def mean_action(self, obs: torch.Tensor) -> torch.Tensor:
         """The deterministic action used for evaluation and for collecting demonstrations."""

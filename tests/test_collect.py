@@ -93,7 +93,20 @@ def test_same_data_for_any_number_of_vector_envs(capsys) -> None:
 def test_existing_dataset_is_refused_then_replaced_with_force(capsys, minari_root: Path) -> None:
     collect(capsys)
     before = (minari_root / DEFAULT_ID / "data" / "main_data.hdf5").read_bytes()
-    refused(capsys, "collect", "--env", IP, "--delay", "5", "--n", "3", "--quiet", match="already exists")
+    refused(
+        capsys,
+        "collect",
+        "--env",
+        IP,
+        "--delay",
+        "5",
+        "--n",
+        "3",
+        "--policy",
+        "random",
+        "--quiet",
+        match="already exists",
+    )
     assert (minari_root / DEFAULT_ID / "data" / "main_data.hdf5").read_bytes() == before
     code, _, _ = collect(capsys, "--force", "--seed", "9")
     assert code == 0 and load_dataset(DEFAULT_ID).meta.seed == 9
@@ -111,6 +124,10 @@ def test_existing_dataset_is_refused_then_replaced_with_force(capsys, minari_roo
         (["--dataset-id", "no-namespace-v0"], "bad dataset id"),
         (["--dataset-id", "x/name-without-version"], "bad dataset id"),
         (["--policy", "/no/such/policy"], "no policy at"),
+        (
+            ["--env", "Pendulum-v1", "--delay", "3"],
+            "no shipped expert for Pendulum-v1 with delay 3; shipped:",
+        ),
     ],
 )
 def test_bad_collect_input(capsys, minari_root: Path, args: list[str], match: str) -> None:
@@ -267,6 +284,8 @@ def test_signal_during_collect_leaves_no_dataset(minari_root: Path, sig: signal.
         "2",
         "--n",
         "100000",
+        "--policy",
+        "random",
     ]
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 60

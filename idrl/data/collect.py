@@ -11,7 +11,7 @@ from tqdm import tqdm
 from idrl.data.format import check_dataset_id, default_dataset_id
 from idrl.data.writer import dataset_root, write_dataset
 from idrl.delay import ObservationMode, PreActions, check_delay, parse_pre_actions
-from idrl.envs import DEFAULT_TASK, make_env
+from idrl.envs import DEFAULT_TASK, check_env_id, make_env
 from idrl.errors import IdrlError
 from idrl.policy import Policy, RandomPolicy, load_policy
 
@@ -23,7 +23,7 @@ class CollectConfig:
     env_id: str = DEFAULT_TASK
     delay: int = 5
     n_episodes: int = 10
-    policy: str = "random"  # "random" or the path of a policy folder
+    policy: str = "expert"  # "expert" (the shipped one for env and delay), "random", or a policy folder
     seed: int = 0
     num_envs: int = 1
     pre_actions: str | None = None  # None: the policy's convention, or zeros for the random policy
@@ -38,23 +38,29 @@ def resolve_policy(config: CollectConfig) -> tuple[Policy, PreActions]:
         observation_space, action_space = env.observation_space, env.action_space
     if config.policy == "random":
         return RandomPolicy(action_space), parse_pre_actions(config.pre_actions or "zeros")
-    policy = load_policy(config.policy)
+    if config.policy == "expert":
+        from idrl.experts.zoo import find_expert
+
+        path = find_expert(config.env_id, config.delay).path
+        policy = load_policy(path)
+        policy.name = "expert"
+    else:
+        path = config.policy
+        policy = load_policy(path)
     spec = policy.spec
     if spec.env_id != config.env_id:
         raise IdrlError(
-            f"the policy at {config.policy} is for {spec.env_id}, not {config.env_id}: pass --env {spec.env_id}"
+            f"the policy at {path} is for {spec.env_id}, not {config.env_id}: pass --env {spec.env_id}"
         )
     if spec.delay != config.delay:
         raise IdrlError(
-            f"the policy at {config.policy} acts under delay {spec.delay}, not {config.delay}: pass --delay {spec.delay}"
+            f"the policy at {path} acts under delay {spec.delay}, not {config.delay}: pass --delay {spec.delay}"
         )
     expected = observation_space.shape[0] + (
         spec.delay * action_space.shape[0] if policy.observation is ObservationMode.AUGMENTED else 0
     )
     if spec.obs_dim != expected or spec.act_dim != action_space.shape[0]:
-        raise IdrlError(
-            f"the policy at {config.policy} has input/output sizes that do not fit {config.env_id}"
-        )
+        raise IdrlError(f"the policy at {path} has input/output sizes that do not fit {config.env_id}")
     return policy, parse_pre_actions(config.pre_actions or spec.pre_actions)
 
 
@@ -63,6 +69,11 @@ def collect(config: CollectConfig, progress: bool = True, command: str | None = 
     check_delay(config.delay)
     if config.n_episodes < 1:
         raise IdrlError(f"--n must be at least 1, got {config.n_episodes}")
+    if config.num_envs < 1:
+        raise IdrlError(f"--num-envs must be at least 1, got {config.num_envs}")
+    check_env_id(config.env_id)
+    if config.dataset_id is not None:
+        check_dataset_id(config.dataset_id)
     policy, pre_actions = resolve_policy(config)
     dataset_id = check_dataset_id(
         config.dataset_id or default_dataset_id(config.env_id, config.delay, policy.name)

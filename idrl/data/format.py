@@ -76,6 +76,7 @@ class DatasetMeta:
     software: dict[str, str] = field(default_factory=dict)
     command: str | None = None
     config: dict[str, Any] = field(default_factory=dict)  # the collect config, to repeat the run
+    policy_card: dict[str, Any] | None = None  # the shipped expert's card, when an expert acted
     git_commit: str | None = None
 
     def to_json(self) -> dict[str, Any]:
@@ -110,6 +111,7 @@ class DatasetMeta:
                 software=dict(raw.get("software", {})),
                 command=raw.get("command"),
                 config=dict(raw.get("config", {})),
+                policy_card=raw.get("policy_card"),
                 git_commit=raw.get("git_commit"),
             )
         except (KeyError, TypeError, ValueError) as err:

@@ -10,8 +10,6 @@ from __future__ import annotations
 import contextlib
 import os
 import shutil
-import subprocess
-import sys
 import warnings
 from collections.abc import Iterable, Iterator
 from pathlib import Path
@@ -36,6 +34,7 @@ from idrl.delay import PreActions
 from idrl.envs import make_env
 from idrl.errors import IdrlError
 from idrl.fileutil import atomic_dir
+from idrl.provenance import git_commit, software_versions
 from idrl.rollout import Episode
 
 CHUNK_EPISODES = 100  # episodes buffered in memory between writes
@@ -61,38 +60,6 @@ def minari_root(root: Path) -> Iterator[None]:
             os.environ.pop("MINARI_DATASETS_PATH", None)
         else:
             os.environ["MINARI_DATASETS_PATH"] = old
-
-
-def git_commit() -> str | None:
-    """The commit of the idrl checkout in use, if it is one."""
-    here = Path(__file__).resolve().parent
-    try:
-        out = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, timeout=5
-        )
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return (out.stdout.strip() or None) if out.returncode == 0 else None
-
-
-def software_versions() -> dict[str, str]:
-    """Versions that decide whether a dataset regenerates bit for bit."""
-    import h5py
-    import mujoco
-    import torch
-
-    import idrl
-
-    return {
-        "idrl": idrl.__version__,
-        "python": sys.version.split()[0],
-        "numpy": np.__version__,
-        "gymnasium": gym.__version__,
-        "mujoco": mujoco.__version__,
-        "minari": minari.__version__,
-        "h5py": h5py.__version__,
-        "torch": torch.__version__,
-    }
 
 
 def _buffer(index: int, ep: Episode) -> EpisodeBuffer:
@@ -122,6 +89,7 @@ def write_dataset(
     force: bool = False,
     command: str | None = None,
     config: dict | None = None,
+    policy_card: dict | None = None,
     description: str | None = None,
 ) -> Path:
     """Write `episodes` as the Minari dataset `dataset_id` under `root`; return its folder.
@@ -193,6 +161,7 @@ def write_dataset(
             software=software_versions(),
             command=command,
             config=config or {},
+            policy_card=policy_card,
             git_commit=git_commit(),
         )
         interrupt.check()

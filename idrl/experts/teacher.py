@@ -65,6 +65,9 @@ class SACAgent:
         self.low = np.asarray(spec.action_low, dtype=np.float32)
         self.high = np.asarray(spec.action_high, dtype=np.float32)
 
+    def begin_episode(self, obs: np.ndarray, info: dict[str, Any]) -> None:
+        pass
+
     def act(self, obs: np.ndarray, step: int, rng: np.random.Generator) -> np.ndarray:
         if step < self.sac.config.learning_starts:
             return rng.uniform(self.low, self.high).astype(np.float32)

@@ -40,6 +40,10 @@ VALIDATION_SEED = 1  # the periodic evaluation's seed set; reports use others
 class Agent(Protocol):
     """What the loop needs of a trainer."""
 
+    def begin_episode(self, obs: np.ndarray, info: dict[str, Any]) -> None:
+        """A new episode starts at `obs` (``info["state"]`` holds the true state)."""
+        ...
+
     def act(self, obs: np.ndarray, step: int, rng: np.random.Generator) -> np.ndarray:
         """The exploration action for one observation."""
         ...
@@ -129,7 +133,8 @@ def run_loop(
     logger = RunLogger(run_dir, resume_step=step if resume else None)
     started = time.perf_counter()
     last_ckpt, ep_ret, ep_len, last_eval = step, 0.0, 0, float("nan")
-    obs, _ = env.reset(seed=loop.seed * TRAIN_SEED_STRIDE + episode)
+    obs, info = env.reset(seed=loop.seed * TRAIN_SEED_STRIDE + episode)
+    agent.begin_episode(obs, info)
     bar = tqdm(total=loop.steps, initial=step, unit="step", disable=not progress, desc=desc)
     with interrupt.cooperative():
         while step < loop.steps:
@@ -159,7 +164,8 @@ def run_loop(
                 logger.log(step, **{"train/episode_return": ep_ret, "train/episode_length": ep_len})
                 episode += 1
                 ep_ret, ep_len = 0.0, 0
-                obs, _ = env.reset(seed=loop.seed * TRAIN_SEED_STRIDE + episode)
+                obs, info = env.reset(seed=loop.seed * TRAIN_SEED_STRIDE + episode)
+                agent.begin_episode(obs, info)
                 if step - last_ckpt >= loop.checkpoint_every:
                     save_checkpoint(
                         {

@@ -1,0 +1,165 @@
+"""The VDPO delayed expert: a delayed policy distilled from the delay-free teacher, with a belief.
+
+VDPO (Wu et al. 2024) trains a delay-free reference policy and a delayed policy that imitates it:
+the delayed policy acts on x_t = (s_{t-D}, a_{t-D..t-1}) in the delayed environment and is cloned
+toward the reference's action distribution at the true state s_t, which the simulator knows. A
+belief model of s_{t-D+1..t} given x_t shapes its representation.
+
+This implementation, and where it departs from the reference code (see docs/experts.md):
+
+* the reference policy is the shipped SAC teacher, trained once per task and shared by all delays,
+  so a delayed expert costs a distillation, not a new RL run;
+* the belief is an MLP head on the policy's trunk predicting s_{t-D+1}, ..., s_t (MSE), instead of a
+  3-layer transformer; trunk, belief head and policy head train jointly on KL + belief loss
+  (the reference freezes the transformer during the policy updates);
+* the policy loss is the closed-form KL(pi_D(.|x_t) || pi_teacher(.|s_t)) between the pre-tanh
+  Gaussians, as in the reference: every `update_every` environment steps, `updates` gradient steps
+  on replayed data collected by the delayed policy itself (sampled actions);
+* the reference's quirks are not copied: episodes are reset with distinct seeds, and the executed
+  action is the delayed policy's own.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from idrl.delay import augmented_space, check_delay
+from idrl.envs import make_env
+from idrl.errors import IdrlError
+from idrl.experts.teacher import actor_spec
+from idrl.nets import SquashedGaussianActor
+from idrl.policy import ActorPolicy, PolicySpec, load_policy
+from idrl.train.loop import LoopConfig, prepare_run_dir, run_loop
+
+
+@dataclass(frozen=True)
+class VDPOConfig:
+    """A VDPO distillation run; saved as config.json."""
+
+    env_id: str
+    delay: int
+    teacher: str  # the teacher's policy folder
+    steps: int = 200_000
+    seed: int = 0
+    hidden: tuple[int, ...] = (256, 256)
+    lr: float = 3e-4
+    batch_size: int = 256
+    update_every: int = 1_000
+    updates: int = 1_000
+    belief_weight: float = 1.0
+    eval_every: int = 10_000
+    eval_episodes: int = 10
+    checkpoint_every: int = 20_000
+    threads: int = 1
+
+
+def gaussian_kl(
+    mean_p: torch.Tensor, log_std_p: torch.Tensor, mean_q: torch.Tensor, log_std_q: torch.Tensor
+) -> torch.Tensor:
+    """KL(p || q) of diagonal Gaussians, summed over action dimensions."""
+    var_p, var_q = (2 * log_std_p).exp(), (2 * log_std_q).exp()
+    return (log_std_q - log_std_p + (var_p + (mean_p - mean_q) ** 2) / (2 * var_q) - 0.5).sum(-1)
+
+
+class VDPOAgent:
+    """Collects with the delayed policy, distils the teacher into it every `update_every` steps."""
+
+    def __init__(self, config: VDPOConfig, teacher: ActorPolicy, spec: PolicySpec, obs_dim: int) -> None:
+        self.config, self.teacher, self.spec, self.obs_dim = config, teacher.actor, spec, obs_dim
+        low, high = torch.tensor(spec.action_low), torch.tensor(spec.action_high)
+        self.actor = SquashedGaussianActor(spec.obs_dim, spec.act_dim, config.hidden, low, high)
+        self.belief_head = nn.Linear(config.hidden[-1], max(config.delay, 1) * obs_dim)
+        params = [*self.actor.parameters(), *self.belief_head.parameters()]
+        self.opt = torch.optim.Adam(params, lr=config.lr)
+        self.size = 0  # every step is kept: the budget is small enough
+        self.x = np.zeros((config.steps, spec.obs_dim), dtype=np.float32)
+        self.targets = np.zeros(
+            (config.steps, max(config.delay, 1) * obs_dim), dtype=np.float32
+        )  # s_{t-D+1..t}
+        self._states: list[np.ndarray] = []  # this episode's true states so far
+
+    def begin_episode(self, obs: np.ndarray, info: dict[str, Any]) -> None:
+        self._states = [info["state"]]
+
+    def act(self, obs: np.ndarray, step: int, rng: np.random.Generator) -> np.ndarray:
+        with torch.no_grad():
+            return self.actor.sample(torch.as_tensor(obs[None], dtype=torch.float32))[0][0].numpy()
+
+    def observe(self, obs, action, reward, next_obs, terminated, truncated, info) -> None:
+        t, delay = len(self._states) - 1, max(self.config.delay, 1)
+        window = [self._states[max(t - delay + j, 0)] for j in range(1, delay + 1)]
+        self.x[self.size], self.targets[self.size] = obs, np.concatenate(window)
+        self.size += 1
+        self._states.append(info["state"])
+
+    def update(self, step: int, rng: np.random.Generator) -> dict[str, float] | None:
+        cfg = self.config
+        if step % cfg.update_every:
+            return None
+        for _ in range(cfg.updates):
+            idx = rng.integers(0, self.size, size=cfg.batch_size)
+            x, target = torch.from_numpy(self.x[idx]), torch.from_numpy(self.targets[idx])
+            true_state = target[:, -self.obs_dim :]  # s_t
+            with torch.no_grad():
+                mean_t, log_std_t = self.teacher.distribution_params(true_state)
+            features = self.actor.features(x)
+            mean, log_std = self.actor.head(features)
+            kl = gaussian_kl(mean, log_std, mean_t, log_std_t).mean()
+            belief = ((self.belief_head(features) - target) ** 2).mean()
+            loss = kl + cfg.belief_weight * belief
+            self.opt.zero_grad()
+            loss.backward()
+            self.opt.step()
+        return {"kl": kl.item(), "belief_mse": belief.item()}
+
+    def policy(self) -> ActorPolicy:
+        return ActorPolicy(self.spec, copy.deepcopy(self.actor))
+
+    def state_dict(self) -> dict[str, object]:
+        return {
+            "actor": self.actor.state_dict(),
+            "belief_head": self.belief_head.state_dict(),
+            "optim": self.opt.state_dict(),
+            "x": torch.from_numpy(self.x[: self.size].copy()),
+            "targets": torch.from_numpy(self.targets[: self.size].copy()),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.actor.load_state_dict(state["actor"])
+        self.belief_head.load_state_dict(state["belief_head"])
+        self.opt.load_state_dict(state["optim"])
+        self.size = len(state["x"])
+        self.x[: self.size], self.targets[: self.size] = state["x"].numpy(), state["targets"].numpy()
+
+
+def train_vdpo(config: VDPOConfig, run_dir: Path, resume: bool = False, progress: bool = True) -> dict:
+    """Distil (or resume distilling) the delayed expert for (task, delay) in `run_dir`."""
+    check_delay(config.delay)
+    teacher = load_policy(config.teacher)
+    if teacher.spec.env_id != config.env_id or teacher.spec.delay != 0:
+        raise IdrlError(f"{config.teacher} is not a delay-free teacher for {config.env_id}")
+    run_dir = Path(run_dir)
+    prepare_run_dir(run_dir, asdict(config), resume)
+    torch.set_num_threads(config.threads)
+    torch.manual_seed(config.seed)
+    with make_env(config.env_id, 0) as env:
+        space = augmented_space(env.observation_space, env.action_space, config.delay)
+        obs_dim, low, high = env.observation_space.shape[0], env.action_space.low, env.action_space.high
+        act_dim = env.action_space.shape[0]
+    spec = actor_spec(
+        "vdpo", config.env_id, config.delay, "augmented", space.shape[0], act_dim, config.hidden, low, high
+    )
+    agent = VDPOAgent(config, teacher, spec, obs_dim)
+    loop = LoopConfig(
+        env_id=config.env_id, delay=config.delay, observation="augmented", pre_actions="zeros", steps=config.steps,
+        seed=config.seed, eval_every=config.eval_every, eval_episodes=config.eval_episodes,
+        checkpoint_every=config.checkpoint_every,
+    )  # fmt: skip
+    return run_loop(agent, loop, run_dir, resume, progress, desc=f"vdpo {config.env_id} D={config.delay}")

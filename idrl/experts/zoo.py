@@ -1,0 +1,110 @@
+"""The expert zoo: shipped delayed experts (package data), looked up by task and delay.
+
+Each expert is a folder ``zoo/<task>-d<D>/`` holding the policy (``policy.json``,
+``model.safetensors``) and ``card.json``: task, delay, training steps and wall time, hardware, the
+commands, the commit, and the return over 20+ deterministic episodes in the delayed environment on
+the report seeds (never used for any selection), beside the teacher's return.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from idrl.errors import IdrlError
+from idrl.fileutil import atomic_dir
+from idrl.policy import SPEC_FILE, WEIGHTS_FILE, ActorPolicy, load_policy
+from idrl.provenance import git_commit, hardware
+from idrl.train.evaluate import evaluate
+
+ZOO = Path(__file__).parent / "zoo"
+CARD_FILE = "card.json"
+REPORT_SEED = 2  # the evaluator's seed set for reported figures (validation uses 1)
+REPORT_EPISODES = 20
+
+
+@dataclass(frozen=True)
+class ZooEntry:
+    env_id: str
+    delay: int
+    path: Path
+    card: dict[str, Any]
+
+
+def zoo_key(env_id: str, delay: int) -> str:
+    return f"{env_id.lower()}-d{delay}"
+
+
+def list_experts(zoo: Path = ZOO) -> list[ZooEntry]:
+    """Every shipped expert, sorted by task and delay."""
+    entries = []
+    for card_file in sorted(zoo.glob(f"*/{CARD_FILE}")):
+        card = json.loads(card_file.read_text())
+        entries.append(ZooEntry(card["env_id"], int(card["delay"]), card_file.parent, card))
+    return sorted(entries, key=lambda e: (e.env_id, e.delay))
+
+
+def find_expert(env_id: str, delay: int, zoo: Path = ZOO) -> ZooEntry:
+    """The shipped expert for (task, delay), or `IdrlError` naming the pairs that exist."""
+    for entry in list_experts(zoo):
+        if entry.env_id == env_id and entry.delay == delay:
+            return entry
+    pairs = ", ".join(f"{e.env_id} D={e.delay}" for e in list_experts(zoo)) or "none yet"
+    raise IdrlError(
+        f"no shipped expert for {env_id} with delay {delay}; shipped: {pairs}. "
+        "Train one with `idrl expert train`, or pass --policy random|PATH"
+    )
+
+
+def evaluate_policy(
+    policy: ActorPolicy, episodes: int = REPORT_EPISODES, seed: int = REPORT_SEED
+) -> dict[str, Any]:
+    """Deterministic return in the policy's own delayed task, on the report seeds."""
+    if episodes < 1:
+        raise IdrlError(f"--episodes must be at least 1, got {episodes}")
+    spec = policy.spec
+    from idrl.delay import parse_pre_actions
+
+    result = evaluate(policy, spec.env_id, spec.delay, episodes, seed, parse_pre_actions(spec.pre_actions))
+    return {"return_mean": result.mean, "return_std": result.std, "episodes": episodes, "seed_set": seed}
+
+
+def ship(run_dir: Path, teacher_dir: Path, zoo: Path = ZOO, which: str = "best") -> ZooEntry:
+    """Evaluate a finished VDPO run's policy on the report seeds and copy it, with its card, into the zoo."""
+    run_dir, teacher_dir = Path(run_dir), Path(teacher_dir)
+    policy = load_policy(run_dir / which)
+    teacher = load_policy(teacher_dir / "best")
+    run_config = json.loads((run_dir / "config.json").read_text())
+    run_result = json.loads((run_dir / "result.json").read_text())
+    teacher_config = json.loads((teacher_dir / "config.json").read_text())
+    teacher_result = json.loads((teacher_dir / "result.json").read_text())
+    spec = policy.spec
+    card = {
+        "env_id": spec.env_id,
+        "delay": spec.delay,
+        "pre_actions": spec.pre_actions,
+        "algorithm": "vdpo (MLP belief, distilled from a SAC teacher; see docs/experts.md)",
+        "evaluation": evaluate_policy(policy),
+        "teacher_evaluation": evaluate_policy(teacher),
+        "policy_sha256": policy.checkpoint_hash,
+        "selected": f"{which}/ (best mean return on the validation seeds)"
+        if which == "best"
+        else f"{which}/",
+        "vdpo": {"config": run_config, "result": run_result},
+        "teacher": {"config": teacher_config, "result": teacher_result},
+        "commands": [
+            f"idrl expert train --env {spec.env_id} --delay {spec.delay} --steps {run_config['steps']} --seed {run_config['seed']}",
+            f"idrl expert ship {run_dir} --teacher {teacher_dir}",
+        ],
+        "git_commit": git_commit(),
+        "hardware": hardware(),
+    }
+    target = zoo / zoo_key(spec.env_id, spec.delay)
+    with atomic_dir(target, replace=True) as tmp:
+        for name in (SPEC_FILE, WEIGHTS_FILE):
+            shutil.copy2(run_dir / which / name, tmp / name)
+        (tmp / CARD_FILE).write_text(json.dumps(card, indent=2) + "\n")
+    return ZooEntry(spec.env_id, spec.delay, target, card)

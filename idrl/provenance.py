@@ -1,0 +1,61 @@
+"""Where a figure or a file came from: the commit, the software versions, the hardware."""
+
+from __future__ import annotations
+
+import os
+import platform
+import subprocess
+import sys
+from pathlib import Path
+
+
+def git_commit() -> str | None:
+    """The commit of the idrl checkout in use, if it is one."""
+    here = Path(__file__).resolve().parent
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, timeout=5
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return (out.stdout.strip() or None) if out.returncode == 0 else None
+
+
+def software_versions() -> dict[str, str]:
+    """Versions that decide whether a result or a dataset repeats bit for bit."""
+    import gymnasium as gym
+    import h5py
+    import minari
+    import mujoco
+    import numpy as np
+    import torch
+
+    import idrl
+
+    return {
+        "idrl": idrl.__version__,
+        "python": sys.version.split()[0],
+        "numpy": np.__version__,
+        "gymnasium": gym.__version__,
+        "mujoco": mujoco.__version__,
+        "minari": minari.__version__,
+        "h5py": h5py.__version__,
+        "torch": torch.__version__,
+    }
+
+
+def hardware() -> dict[str, object]:
+    """The machine a figure was measured on."""
+    cpu = platform.processor() or "?"
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")), cpu)
+    except OSError:
+        pass
+    memory = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "memory_gib": round(memory, 1),
+        "platform": platform.platform(),
+    }
