@@ -32,21 +32,33 @@ class CollectConfig:
     force: bool = False
 
 
-def resolve_policy(config: CollectConfig) -> tuple[Policy, PreActions]:
+@dataclass(frozen=True)
+class ActingPolicy:
+    """The policy that will act, with what the dataset records of it."""
+
+    policy: Policy
+    pre_actions: PreActions
+    label: str  # the <policy> part of the default dataset id: random, expert, or the policy's name
+    card: dict | None = None  # a shipped expert's card
+
+
+def resolve_policy(config: CollectConfig) -> ActingPolicy:
     """The acting policy and the pre-episode convention; `IdrlError` if the policy does not fit."""
     with make_env(config.env_id, config.delay) as env:
         observation_space, action_space = env.observation_space, env.action_space
     if config.policy == "random":
-        return RandomPolicy(action_space), parse_pre_actions(config.pre_actions or "zeros")
+        return ActingPolicy(
+            RandomPolicy(action_space), parse_pre_actions(config.pre_actions or "zeros"), "random"
+        )
+    card = None
     if config.policy == "expert":
         from idrl.experts.zoo import find_expert
 
-        path = find_expert(config.env_id, config.delay).path
-        policy = load_policy(path)
-        policy.name = "expert"
+        entry = find_expert(config.env_id, config.delay)
+        path, card = entry.path, entry.card
     else:
         path = config.policy
-        policy = load_policy(path)
+    policy = load_policy(path)
     spec = policy.spec
     if spec.env_id != config.env_id:
         raise IdrlError(
@@ -61,7 +73,8 @@ def resolve_policy(config: CollectConfig) -> tuple[Policy, PreActions]:
     )
     if spec.obs_dim != expected or spec.act_dim != action_space.shape[0]:
         raise IdrlError(f"the policy at {path} has input/output sizes that do not fit {config.env_id}")
-    return policy, parse_pre_actions(config.pre_actions or spec.pre_actions)
+    label = "expert" if card is not None else spec.name
+    return ActingPolicy(policy, parse_pre_actions(config.pre_actions or spec.pre_actions), label, card)
 
 
 def collect(config: CollectConfig, progress: bool = True, command: str | None = None) -> Path:
@@ -74,9 +87,10 @@ def collect(config: CollectConfig, progress: bool = True, command: str | None = 
     check_env_id(config.env_id)
     if config.dataset_id is not None:
         check_dataset_id(config.dataset_id)
-    policy, pre_actions = resolve_policy(config)
+    acting = resolve_policy(config)
+    policy, pre_actions = acting.policy, acting.pre_actions
     dataset_id = check_dataset_id(
-        config.dataset_id or default_dataset_id(config.env_id, config.delay, policy.name)
+        config.dataset_id or default_dataset_id(config.env_id, config.delay, acting.label)
     )
     root = dataset_root(config.out)
     if (root / dataset_id).exists() and not config.force:  # refuse before the work, not after
@@ -113,5 +127,6 @@ def collect(config: CollectConfig, progress: bool = True, command: str | None = 
         force=config.force,
         command=command,
         config={**asdict(config), "pre_actions": pre_actions.value},
+        policy_card=acting.card,
         description=f"{policy.name} policy on {config.env_id} under a constant observation delay of {config.delay} steps",
     )

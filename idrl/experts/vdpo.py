@@ -160,6 +160,6 @@ def train_vdpo(config: VDPOConfig, run_dir: Path, resume: bool = False, progress
     loop = LoopConfig(
         env_id=config.env_id, delay=config.delay, observation="augmented", pre_actions="zeros", steps=config.steps,
         seed=config.seed, eval_every=config.eval_every, eval_episodes=config.eval_episodes,
-        checkpoint_every=config.checkpoint_every,
+        checkpoint_every=config.checkpoint_every, log_every=config.update_every,
     )  # fmt: skip
     return run_loop(agent, loop, run_dir, resume, progress, desc=f"vdpo {config.env_id} D={config.delay}")

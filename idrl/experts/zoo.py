@@ -38,16 +38,16 @@ def zoo_key(env_id: str, delay: int) -> str:
     return f"{env_id.lower()}-d{delay}"
 
 
-def list_experts(zoo: Path = ZOO) -> list[ZooEntry]:
+def list_experts(zoo: Path | None = None) -> list[ZooEntry]:
     """Every shipped expert, sorted by task and delay."""
     entries = []
-    for card_file in sorted(zoo.glob(f"*/{CARD_FILE}")):
+    for card_file in sorted((zoo or ZOO).glob(f"*/{CARD_FILE}")):
         card = json.loads(card_file.read_text())
         entries.append(ZooEntry(card["env_id"], int(card["delay"]), card_file.parent, card))
     return sorted(entries, key=lambda e: (e.env_id, e.delay))
 
 
-def find_expert(env_id: str, delay: int, zoo: Path = ZOO) -> ZooEntry:
+def find_expert(env_id: str, delay: int, zoo: Path | None = None) -> ZooEntry:
     """The shipped expert for (task, delay), or `IdrlError` naming the pairs that exist."""
     for entry in list_experts(zoo):
         if entry.env_id == env_id and entry.delay == delay:
@@ -72,7 +72,7 @@ def evaluate_policy(
     return {"return_mean": result.mean, "return_std": result.std, "episodes": episodes, "seed_set": seed}
 
 
-def ship(run_dir: Path, teacher_dir: Path, zoo: Path = ZOO, which: str = "best") -> ZooEntry:
+def ship(run_dir: Path, teacher_dir: Path, zoo: Path | None = None, which: str = "best") -> ZooEntry:
     """Evaluate a finished VDPO run's policy on the report seeds and copy it, with its card, into the zoo."""
     run_dir, teacher_dir = Path(run_dir), Path(teacher_dir)
     policy = load_policy(run_dir / which)
@@ -102,7 +102,7 @@ def ship(run_dir: Path, teacher_dir: Path, zoo: Path = ZOO, which: str = "best")
         "git_commit": git_commit(),
         "hardware": hardware(),
     }
-    target = zoo / zoo_key(spec.env_id, spec.delay)
+    target = (zoo or ZOO) / zoo_key(spec.env_id, spec.delay)
     with atomic_dir(target, replace=True) as tmp:
         for name in (SPEC_FILE, WEIGHTS_FILE):
             shutil.copy2(run_dir / which / name, tmp / name)

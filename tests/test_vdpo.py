@@ -1,0 +1,93 @@
+"""VDPO: the delayed policy moves to the teacher's action distribution; ship and collect with it."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from idrl.data.collect import CollectConfig, collect
+from idrl.data.loader import load_dataset
+from idrl.errors import IdrlError
+from idrl.experts import zoo
+from idrl.experts.teacher import actor_spec
+from idrl.experts.vdpo import VDPOConfig, gaussian_kl, train_vdpo
+from idrl.policy import ActorPolicy, load_policy, save_policy
+
+
+@pytest.fixture
+def teacher(tmp_path: Path) -> Path:
+    """A fixed random SAC-shaped actor on Pendulum's true state stands in for a trained teacher."""
+    torch.manual_seed(0)
+    spec = actor_spec(
+        "sac-teacher", "Pendulum-v1", 0, "delayed", 3, 1, (32, 32), np.array([-2.0]), np.array([2.0])
+    )
+    folder = save_policy(ActorPolicy.build(spec), tmp_path / "teacher" / "best")
+    (folder.parent / "config.json").write_text(json.dumps({"env_id": "Pendulum-v1"}))
+    (folder.parent / "result.json").write_text(json.dumps({"best_validation_return": 0.0}))
+    return folder
+
+
+def tiny(teacher: Path, steps: int, delay: int = 2) -> VDPOConfig:
+    return VDPOConfig(
+        env_id="Pendulum-v1", delay=delay, teacher=str(teacher), steps=steps, hidden=(64, 64),
+        update_every=200, updates=100, eval_every=400, eval_episodes=2, checkpoint_every=200,
+    )  # fmt: skip
+
+
+def test_kl_closed_form() -> None:
+    m, s = torch.tensor([[0.3, -1.0]]), torch.tensor([[0.1, -0.5]])
+    p, q = torch.distributions.Normal(m, s.exp()), torch.distributions.Normal(m * 2, (s * 0.5).exp())
+    expected = torch.distributions.kl_divergence(p, q).sum(-1)
+    torch.testing.assert_close(gaussian_kl(m, s, m * 2, s * 0.5), expected)
+
+
+def test_distillation_brings_the_student_to_the_teacher(teacher: Path, tmp_path: Path) -> None:
+    train_vdpo(tiny(teacher, 1200), tmp_path / "run", progress=False)
+    kls = [
+        json.loads(r)["train/kl"]
+        for r in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()
+        if "kl" in r
+    ]
+    assert kls[-1] < kls[0] / 3
+    student = load_policy(tmp_path / "run" / "policy")
+    assert (
+        student.spec.observation == "augmented" and student.spec.delay == 2 and student.spec.obs_dim == 3 + 2
+    )
+
+
+def test_resume_repeats_the_run_exactly(teacher: Path, tmp_path: Path) -> None:
+    train_vdpo(tiny(teacher, 800), tmp_path / "straight", progress=False)
+    train_vdpo(tiny(teacher, 400), tmp_path / "resumed", progress=False)
+    train_vdpo(tiny(teacher, 800), tmp_path / "resumed", resume=True, progress=False)
+    a = load_policy(tmp_path / "straight" / "policy").actor.state_dict()
+    b = load_policy(tmp_path / "resumed" / "policy").actor.state_dict()
+    assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_refuses_a_teacher_for_another_task(teacher: Path, tmp_path: Path) -> None:
+    cfg = VDPOConfig(env_id="InvertedPendulum-v4", delay=2, teacher=str(teacher), steps=100)
+    with pytest.raises(IdrlError, match="not a delay-free teacher for InvertedPendulum-v4"):
+        train_vdpo(cfg, tmp_path / "x", progress=False)
+
+
+def test_ship_then_collect_with_the_expert(
+    teacher: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    train_vdpo(tiny(teacher, 400), tmp_path / "run", progress=False)
+    monkeypatch.setattr(zoo, "ZOO", tmp_path / "zoo")
+    monkeypatch.setattr(zoo, "REPORT_EPISODES", 3)
+    entry = zoo.ship(tmp_path / "run", teacher.parent)
+    card = json.loads((entry.path / "card.json").read_text())
+    assert card["delay"] == 2 and card["evaluation"]["seed_set"] == zoo.REPORT_SEED and card["git_commit"]
+    assert zoo.find_expert("Pendulum-v1", 2).path == entry.path
+    with pytest.raises(IdrlError, match="shipped: Pendulum-v1 D=2"):
+        zoo.find_expert("Pendulum-v1", 7)
+    path = collect(CollectConfig(env_id="Pendulum-v1", delay=2, n_episodes=2), progress=False)
+    data = load_dataset(path)
+    assert path.name == "pendulum-v1-d2-expert-v0"
+    assert data.meta.policy.name == "vdpo" and data.meta.policy_card["delay"] == 2
+    assert data.meta.policy.checkpoint_hash == card["policy_sha256"]
