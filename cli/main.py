@@ -164,6 +164,16 @@ def expert_ship(run_dir: str, teacher_dir: str) -> None:
     )
 
 
+@expert.command("report")
+@click.option("--out", type=click.Path(dir_okay=False), default="docs/experts.md", show_default=True)
+def expert_report(out: str) -> None:
+    """Write the table of shipped experts beside the paper's (from the cards alone)."""
+    from idrl.experts.zoo import report
+
+    Path(out).write_text(report())
+    click.echo(f"wrote {out}")
+
+
 @expert.command("list")
 def expert_list() -> None:
     """The shipped experts."""
@@ -247,6 +257,29 @@ def main(argv: list[str] | None = None) -> int:
         click.echo("idrl: interrupted; nothing was written", err=True)
         return 130
     return 0
+
+
+@datasets.command("make")
+@click.argument("dataset_id")
+@_root_option
+@click.option("--force", is_flag=True, help="Replace an existing dataset with the same id.")
+@click.option("--record", is_flag=True, help="Store its checksum and software versions in the manifest.")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+def datasets_make(dataset_id: str, root: str | None, force: bool, record: bool, quiet: bool) -> None:
+    """Regenerate a standard dataset from the shipped expert and compare it with the manifest."""
+    from idrl.data.manifest import make
+
+    path, checksum, matches = make(dataset_id, root, force, record, progress=not quiet)
+    verdict = {
+        None: "no checksum in the manifest yet",
+        True: "bit-identical to the manifest",
+        False: "DIFFERS from the manifest",
+    }
+    click.echo(f"wrote {path}\n{checksum}: {verdict[matches]}")
+    if matches is False:
+        raise IdrlError(
+            f"{dataset_id} differs from the manifest's checksum: compare software versions with `idrl datasets show`"
+        )
 
 
 def run() -> None:

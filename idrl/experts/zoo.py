@@ -108,3 +108,36 @@ def ship(run_dir: Path, teacher_dir: Path, zoo: Path | None = None, which: str =
             shutil.copy2(run_dir / which / name, tmp / name)
         (tmp / CARD_FILE).write_text(json.dumps(card, indent=2) + "\n")
     return ZooEntry(spec.env_id, spec.delay, target, card)
+
+
+def report(zoo: Path | None = None) -> str:
+    """docs/experts.md: every shipped expert beside the paper's, rendered from the cards alone."""
+    from idrl.experts.paper import EXPERT_RETURNS
+
+    lines = [
+        "# Shipped delayed experts",
+        "",
+        "Rendered by `idrl expert report` from the cards in `idrl/experts/zoo/*/card.json`; every figure",
+        "below is read from a card, which `idrl expert ship` wrote after evaluating the expert on the report",
+        f"seeds ({REPORT_EPISODES} deterministic episodes in the delayed environment; validation used other seeds).",
+        "The paper's column is cited from its Table 1 (`idrl/experts/paper.py`); '-' where the paper has none.",
+        "",
+        "| task | delay | ours: return (mean +- std) | paper VDPO expert | teacher (delay-free) | VDPO steps | wall time (s) | commit |",
+        "|---|---:|---:|---:|---:|---:|---:|---|",
+    ]
+    for e in list_experts(zoo):
+        ev, te = e.card["evaluation"], e.card["teacher_evaluation"]
+        paper = EXPERT_RETURNS.get((e.env_id, e.delay))
+        vdpo = e.card["vdpo"]["result"]
+        lines.append(
+            f"| {e.env_id} | {e.delay} | {ev['return_mean']:.2f} +- {ev['return_std']:.2f} | "
+            f"{'-' if paper is None else f'{paper:.2f}'} | {te['return_mean']:.2f} +- {te['return_std']:.2f} | "
+            f"{vdpo['steps']} | {vdpo['wall_s']:.0f} | `{(e.card['git_commit'] or '-')[:10]}` |"
+        )
+    lines += [
+        "",
+        "Hardware, commands and full configs are in each card. How the experts are built and where they",
+        "depart from the reference VDPO code: see the docstring of `idrl/experts/vdpo.py`.",
+        "",
+    ]
+    return "\n".join(lines)

@@ -1,0 +1,124 @@
+"""The standard datasets: a manifest of ids with everything needed to regenerate each bit for bit.
+
+``datasets/manifest.json`` lists, per dataset: the id, task, delay, acting policy (``expert``: the
+shipped one, pinned by its weights' sha256), episodes, seed, vector envs, pre-episode convention,
+the 10- and 100-trajectory subsets (views: `choose_episodes(n, k, seed)`, nested), and, once
+recorded, the content checksum and the software versions it was made with. `make` regenerates a
+dataset from the shipped expert and compares checksums: equal on the same software versions.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from idrl.data.collect import CollectConfig, collect
+from idrl.data.loader import DelayedDataset, load_dataset
+from idrl.errors import IdrlError
+from idrl.provenance import software_versions
+
+MANIFEST = Path(__file__).resolve().parents[2] / "datasets" / "manifest.json"
+SUBSETS = (10, 100)
+
+
+def content_checksum(data: DelayedDataset) -> str:
+    """sha256 over every array a learner or an analysis can read, in episode order."""
+    digest = hashlib.sha256()
+    arrays = (
+        data.observations, data.actions, data.rewards, data.terminations, data.truncations,
+        data.pre_actions, data.lengths, data.oracle_states(),
+    )  # fmt: skip
+    for array in arrays:
+        digest.update(str((array.dtype.str, array.shape)).encode())
+        digest.update(np.ascontiguousarray(array).tobytes())
+    return "sha256:" + digest.hexdigest()
+
+
+@dataclass(frozen=True)
+class ManifestEntry:
+    id: str
+    env_id: str
+    delay: int
+    episodes: int
+    seed: int = 0
+    num_envs: int = 10
+    policy: str = "expert"
+    pre_actions: str = "zeros"
+    subsets: dict[str, dict[str, int]] = field(default_factory=dict)
+    expert_sha256: str | None = None
+    checksum: str | None = None
+    software: dict[str, str] = field(default_factory=dict)
+
+    def collect_config(self, root: str | None, force: bool) -> CollectConfig:
+        return CollectConfig(
+            env_id=self.env_id, delay=self.delay, n_episodes=self.episodes, policy=self.policy, seed=self.seed,
+            num_envs=self.num_envs, pre_actions=self.pre_actions, dataset_id=self.id, out=root, force=force,
+        )  # fmt: skip
+
+
+def read_manifest(path: Path | None = None) -> list[ManifestEntry]:
+    path = path or MANIFEST
+    if not path.exists():
+        return []
+    return [ManifestEntry(**raw) for raw in json.loads(path.read_text())["datasets"]]
+
+
+def write_manifest(entries: list[ManifestEntry], path: Path | None = None) -> None:
+    from dataclasses import asdict
+
+    path = path or MANIFEST
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps({"format": 1, "datasets": [asdict(e) for e in entries]}, indent=2) + "\n")
+    tmp.replace(path)
+
+
+def find_entry(dataset_id: str, path: Path | None = None) -> ManifestEntry:
+    entries = read_manifest(path)
+    for entry in entries:
+        if entry.id == dataset_id:
+            return entry
+    known = ", ".join(e.id for e in entries) or "none"
+    raise IdrlError(f"{dataset_id} is not a standard dataset; the manifest lists: {known}")
+
+
+def make(
+    dataset_id: str,
+    root: str | None = None,
+    force: bool = False,
+    record: bool = False,
+    manifest: Path | None = None,
+    progress: bool = True,
+) -> tuple[Path, str, bool | None]:
+    """Regenerate a standard dataset; return its folder, its checksum, and whether it matches the
+    manifest (None when the manifest has no checksum yet). With `record`, store checksum, software
+    versions, the expert's hash and the subsets in the manifest."""
+    entry = find_entry(dataset_id, manifest)
+    if entry.policy == "expert" and entry.expert_sha256 is not None:
+        from idrl.experts.zoo import find_expert
+        from idrl.policy import load_policy
+
+        shipped = load_policy(find_expert(entry.env_id, entry.delay).path).checkpoint_hash
+        if shipped != entry.expert_sha256:
+            raise IdrlError(
+                f"the shipped expert for {entry.env_id} D={entry.delay} is not the one {dataset_id} was made with"
+            )
+    path = collect(
+        entry.collect_config(root, force), progress=progress, command=f"idrl datasets make {dataset_id}"
+    )
+    data = load_dataset(path)
+    checksum = content_checksum(data)
+    matches = None if entry.checksum is None else checksum == entry.checksum
+    if record:
+        from dataclasses import replace
+
+        subsets = {str(k): {"n_traj": k, "seed": entry.seed} for k in SUBSETS if k < entry.episodes}
+        recorded = replace(
+            entry, checksum=checksum, software=software_versions(), subsets=subsets,
+            expert_sha256=data.meta.policy.checkpoint_hash,
+        )  # fmt: skip
+        write_manifest([recorded if e.id == dataset_id else e for e in read_manifest(manifest)], manifest)
+    return path, checksum, matches

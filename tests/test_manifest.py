@@ -1,0 +1,38 @@
+"""Standard datasets regenerate bit for bit from the manifest."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from idrl.data.manifest import ManifestEntry, make, read_manifest, write_manifest
+from idrl.errors import IdrlError
+
+
+def test_make_records_then_reproduces_the_checksum(tmp_path: Path) -> None:
+    manifest = tmp_path / "manifest.json"
+    entry = ManifestEntry(id="idrl/pendulum-v1-d3-random-v0", env_id="Pendulum-v1", delay=3, episodes=4,
+                          num_envs=2, policy="random", pre_actions="random")  # fmt: skip
+    write_manifest([entry], manifest)
+    _, first, matches = make(entry.id, str(tmp_path / "a"), record=True, manifest=manifest, progress=False)
+    assert matches is None
+    recorded = read_manifest(manifest)[0]
+    assert recorded.checksum == first and recorded.software["minari"] and recorded.subsets == {}
+    _, second, matches = make(entry.id, str(tmp_path / "b"), manifest=manifest, progress=False)
+    assert second == first and matches is True
+    write_manifest([replace(recorded, checksum="sha256:0")], manifest)
+    _, _, matches = make(entry.id, str(tmp_path / "c"), manifest=manifest, progress=False)
+    assert matches is False
+    with pytest.raises(IdrlError, match="not a standard dataset"):
+        make("idrl/unknown-v0", manifest=manifest)
+
+
+def test_shipped_manifest_parses() -> None:
+    entries = read_manifest()
+    assert all(e.id.startswith("idrl/") and e.episodes == 1000 for e in entries)
+    assert len({e.id for e in entries}) == len(entries)
+    raw = json.loads((Path(__file__).parents[1] / "datasets" / "manifest.json").read_text())
+    assert raw["format"] == 1
