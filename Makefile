@@ -18,8 +18,8 @@ $(VENV)/.installed: pyproject.toml
 	touch $@
 
 demo: setup
-	$(VENV)/bin/idrl collect --env InvertedPendulum-v4 --delay 5 --n 10 --policy random --out $(DEMO_ROOT) --force
-	$(VENV)/bin/idrl datasets check idrl/invertedpendulum-v4-d5-random-v0 --root $(DEMO_ROOT)
+	$(VENV)/bin/idrl collect --env InvertedPendulum-v4 --delay 5 --n 10 --num-envs 10 --out $(DEMO_ROOT) --force
+	$(VENV)/bin/idrl datasets check idrl/invertedpendulum-v4-d5-expert-v0 --root $(DEMO_ROOT)
 
 test: setup
 	$(VENV)/bin/ruff check .
