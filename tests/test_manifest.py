@@ -36,3 +36,16 @@ def test_shipped_manifest_parses() -> None:
     assert len({e.id for e in entries}) == len(entries)
     raw = json.loads((Path(__file__).parents[1] / "datasets" / "manifest.json").read_text())
     assert raw["format"] == 1
+
+
+def test_expert_dataset_regenerates_identically(tmp_path: Path) -> None:
+    """With the shipped InvertedPendulum-v4 D=5 expert: batched inference, same bytes twice."""
+    manifest = tmp_path / "manifest.json"
+    entry = ManifestEntry(id="idrl/invertedpendulum-v4-d5-expert-v0", env_id="InvertedPendulum-v4", delay=5,
+                          episodes=3, num_envs=3)  # fmt: skip
+    write_manifest([entry], manifest)
+    _, first, _ = make(entry.id, str(tmp_path / "a"), record=True, manifest=manifest, progress=False)
+    recorded = read_manifest(manifest)[0]
+    assert recorded.expert_sha256 and recorded.checksum == first
+    _, second, matches = make(entry.id, str(tmp_path / "b"), manifest=manifest, progress=False)
+    assert matches is True and second == first
