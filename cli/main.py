@@ -39,6 +39,7 @@ def cli() -> None:
 @click.option(
     "--num-envs", type=int, default=1, show_default=True, help="Vector environments stepped together."
 )
+@click.option("--processes", is_flag=True, help="Step each environment in a worker process of its own.")
 @click.option(
     "--pre-actions",
     type=click.Choice(["zeros", "random"]),

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import gymnasium as gym
 import numpy as np
-from gymnasium.vector import AutoresetMode, SyncVectorEnv
+from gymnasium.vector import AsyncVectorEnv, AutoresetMode, SyncVectorEnv
 
 from idrl import interrupt
 from idrl.delay import ObservationMode, PreActions
@@ -81,8 +81,13 @@ def rollouts(
     num_envs: int = 1,
     pre_actions: PreActions = PreActions.ZEROS,
     keep_augmented: bool = False,
+    processes: bool = False,
 ) -> Iterator[Episode]:
-    """Yield `n_episodes` episodes of `policy` in index order (episode i uses seed `seed + i`)."""
+    """Yield `n_episodes` episodes of `policy` in index order (episode i uses seed `seed + i`).
+
+    With `processes`, each of the `num_envs` environments steps in a worker process of its own
+    (Gymnasium's AsyncVectorEnv) while this process runs the batched policy; the data are the same.
+    """
     if n_episodes < 1:
         raise IdrlError(f"the number of episodes must be at least 1, got {n_episodes}")
     if num_envs < 1:
@@ -90,7 +95,8 @@ def rollouts(
     num_envs = min(num_envs, n_episodes)
     # The wrapper runs in augmented mode: x_t serves augmented policies and its head is o_t.
     factory = env_factory(env_id, delay, observation="augmented", pre_actions=pre_actions.value)
-    envs = SyncVectorEnv([factory] * num_envs, autoreset_mode=AutoresetMode.DISABLED)
+    vector = AsyncVectorEnv if processes else SyncVectorEnv
+    envs = vector([factory] * num_envs, autoreset_mode=AutoresetMode.DISABLED)
     action_space: gym.spaces.Box = envs.single_action_space
     obs_dim = envs.single_observation_space.shape[0] - delay * action_space.shape[0]
     try:

@@ -85,9 +85,13 @@ def test_out_dir_and_custom_id(capsys, tmp_path: Path) -> None:
 def test_same_data_for_any_number_of_vector_envs(capsys) -> None:
     collect(capsys, "--dataset-id", "tt/one-v0", "--num-envs", "1", "--pre-actions", "random")
     collect(capsys, "--dataset-id", "tt/three-v0", "--num-envs", "3", "--pre-actions", "random")
-    a, b = load_dataset("tt/one-v0"), load_dataset("tt/three-v0")
-    for field in ("observations", "actions", "rewards", "terminations", "pre_actions"):
-        np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
+    collect(
+        capsys, "--dataset-id", "tt/procs-v0", "--num-envs", "2", "--processes", "--pre-actions", "random"
+    )
+    a = load_dataset("tt/one-v0")
+    for other in (load_dataset("tt/three-v0"), load_dataset("tt/procs-v0")):
+        for field in ("observations", "actions", "rewards", "terminations", "pre_actions"):
+            np.testing.assert_array_equal(getattr(a, field), getattr(other, field))
 
 
 def test_existing_dataset_is_refused_then_replaced_with_force(capsys, minari_root: Path) -> None:

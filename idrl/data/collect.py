@@ -26,6 +26,7 @@ class CollectConfig:
     policy: str = "expert"  # "expert" (the shipped one for env and delay), "random", or a policy folder
     seed: int = 0
     num_envs: int = 1
+    processes: bool = False  # step each environment in a worker process of its own
     pre_actions: str | None = None  # None: the policy's convention, or zeros for the random policy
     dataset_id: str | None = None  # None: the standard id for env, delay and policy
     out: str | None = None  # a Minari root to write into instead of the standard one
@@ -101,8 +102,9 @@ def collect(config: CollectConfig, progress: bool = True, command: str | None = 
     from idrl.rollout import rollouts
 
     episodes = rollouts(
-        config.env_id, config.delay, policy, config.n_episodes, config.seed, config.num_envs, pre_actions
-    )
+        config.env_id, config.delay, policy, config.n_episodes, config.seed, config.num_envs, pre_actions,
+        processes=config.processes,
+    )  # fmt: skip
     bar = tqdm(
         episodes, total=config.n_episodes, unit="ep", disable=not progress, desc=f"collect {dataset_id}"
     )
