@@ -68,6 +68,16 @@ class SquashedGaussianActor(nn.Module):
         log_prob = log_prob - torch.log(self.action_scale * (1 - squashed.pow(2)) + 1e-6).sum(-1)
         return squashed * self.action_scale + self.action_bias, log_prob
 
+    def log_prob(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """log pi(action | obs) of given actions (e.g. an expert's), inverting the squashing."""
+        mean, log_std = self.distribution_params(obs)
+        squashed = ((action - self.action_bias) / self.action_scale).clamp(-1 + 1e-6, 1 - 1e-6)
+        pre_tanh = torch.atanh(squashed)
+        log_prob = (
+            -0.5 * ((pre_tanh - mean) / log_std.exp()) ** 2 - log_std - 0.5 * math.log(2 * math.pi)
+        ).sum(-1)
+        return log_prob - torch.log(self.action_scale * (1 - squashed.pow(2)) + 1e-6).sum(-1)
+
 
 class TwinQ(nn.Module):
     """Two independent Q-networks on (observation, action), as in SAC and TD3."""

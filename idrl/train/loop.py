@@ -117,7 +117,7 @@ def run_loop(
     resume: bool = False,
     progress: bool = True,
     desc: str = "train",
-    on_eval: Callable[[int, float], None] | None = None,
+    on_eval: Callable[[int, float], dict[str, float]] | None = None,
 ) -> dict[str, Any]:
     """Run `agent` for `loop.steps` environment steps in `run_dir`; return result.json's content."""
     pre_actions = parse_pre_actions(loop.pre_actions)
@@ -133,6 +133,7 @@ def run_loop(
     logger = RunLogger(run_dir, resume_step=step if resume else None)
     started = time.perf_counter()
     last_ckpt, ep_ret, ep_len, last_eval = step, 0.0, 0, float("nan")
+    rate_mark = [step, started]  # for the logged steps per second
     obs, info = env.reset(seed=loop.seed * TRAIN_SEED_STRIDE + episode)
     agent.begin_episode(obs, info)
     bar = tqdm(total=loop.steps, initial=step, unit="step", disable=not progress, desc=desc)
@@ -146,7 +147,11 @@ def run_loop(
             bar.update()
             metrics = agent.update(step, rng)
             if metrics and step % loop.log_every == 0:
-                logger.log(step, **{f"train/{k}": v for k, v in metrics.items()})
+                rate = (step - rate_mark[0]) / max(time.perf_counter() - rate_mark[1], 1e-9)
+                rate_mark[:] = [step, time.perf_counter()]
+                logger.log(
+                    step, **{f"train/{k}": v for k, v in metrics.items()}, **{"perf/steps_per_s": rate}
+                )
             if step % loop.eval_every == 0 or step == loop.steps:
                 policy = agent.policy()
                 result = evaluate(
@@ -158,7 +163,7 @@ def run_loop(
                     best = result.mean
                     save_policy(policy, run_dir / "best")
                 if on_eval:
-                    on_eval(step, result.mean)
+                    logger.log(step, **on_eval(step, result.mean))
                 bar.set_postfix(eval=f"{last_eval:.1f}", ret=f"{ep_ret:.1f}", refresh=False)
             if terminated or truncated:
                 logger.log(step, **{"train/episode_return": ep_ret, "train/episode_length": ep_len})

@@ -1,0 +1,202 @@
+"""AD-SAC: auxiliary-delay SAC (Wu et al. 2024), the policy optimiser of IDRL (the paper's Algorithm 2).
+
+A long-delay actor pi^D acts on x^D; an auxiliary actor pi^tau acts on the short-delay state x^tau
+(tau = 0: the true current state, which the simulator provides during online training); twin
+critics learn Q^tau on (x^tau, a). Rewards come from outside (the discriminator), recomputed for
+every batch from the stored per-step inputs, so nothing stale sits in the replay.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from idrl.nets import SquashedGaussianActor, TwinQ
+
+
+@dataclass(frozen=True)
+class ADSACConfig:
+    """AD-SAC hyper-parameters (the AD-RL reference code's defaults)."""
+
+    hidden: tuple[int, ...] = (256, 256)
+    actor_lr: float = 3e-4
+    critic_lr: float = 1e-3
+    alpha_lr: float = 1e-3
+    batch_size: int = 256
+    tau: float = 0.005
+    gamma: float = 0.99
+    n_step: int = 3
+    learning_starts: int = 5_000
+    policy_frequency: int = 2
+    buffer_size: int = 1_000_000
+
+
+class SequenceReplay:
+    """Per-step rows in time order; n-step windows are cut at episode ends and at the write cursor."""
+
+    def __init__(self, capacity: int, x_dim: int, tau_dim: int, act_dim: int) -> None:
+        self.capacity, self.size, self.cursor = capacity, 0, 0
+        self.arrays = {
+            "x": np.zeros((capacity, x_dim), np.float32),
+            "x_tau": np.zeros((capacity, tau_dim), np.float32),
+            "action": np.zeros((capacity, act_dim), np.float32),
+            "next_x": np.zeros((capacity, x_dim), np.float32),
+            "next_x_tau": np.zeros((capacity, tau_dim), np.float32),
+            "terminated": np.zeros(capacity, np.float32),
+            "end": np.zeros(capacity, bool),  # terminated or truncated: no window continues past it
+        }
+
+    def add(self, **row: object) -> None:
+        for key, value in row.items():
+            self.arrays[key][self.cursor] = value
+        self.cursor = (self.cursor + 1) % self.capacity
+        self.size = min(self.size + 1, self.capacity)
+
+    def sample_rows(self, batch_size: int, rng: np.random.Generator) -> np.ndarray:
+        return rng.integers(0, self.size, size=batch_size)
+
+    def windows(self, start: np.ndarray, n: int) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
+        """Rows start .. start + n - 1 of each window (B, n, ...) and their validity mask (B, n)."""
+        rows = (start[:, None] + np.arange(n)) % self.capacity
+        valid = np.ones(rows.shape, bool)
+        for j in range(1, n):
+            crosses = (
+                self.arrays["end"][rows[:, j - 1]] | (rows[:, j] == self.cursor) | (rows[:, j] >= self.size)
+            )
+            valid[:, j] = valid[:, j - 1] & ~crosses
+        return {k: torch.from_numpy(v[rows]) for k, v in self.arrays.items()}, torch.from_numpy(valid)
+
+    def state_dict(self) -> dict[str, object]:
+        n = self.size
+        return {
+            "size": n,
+            "cursor": self.cursor,
+            **{k: torch.from_numpy(v[:n].copy()) for k, v in self.arrays.items()},
+        }
+
+    def load_state_dict(self, state: dict[str, object]) -> None:
+        self.size, self.cursor = int(state["size"]), int(state["cursor"])
+        for k, v in self.arrays.items():
+            v[: self.size] = state[k].numpy()
+
+
+RewardFn = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]  # (x^D, a) -> r
+
+
+class ADSAC(nn.Module):
+    def __init__(
+        self, x_dim: int, tau_dim: int, act_dim: int, low: np.ndarray, high: np.ndarray, config: ADSACConfig
+    ) -> None:
+        super().__init__()
+        self.config = config
+        lo, hi = torch.as_tensor(low, dtype=torch.float32), torch.as_tensor(high, dtype=torch.float32)
+        self.actor = SquashedGaussianActor(
+            x_dim, act_dim, config.hidden, lo, hi
+        )  # pi^D: acts and is exported
+        self.aux_actor = SquashedGaussianActor(tau_dim, act_dim, config.hidden, lo, hi)  # pi^tau
+        self.critic = TwinQ(tau_dim, act_dim, config.hidden)
+        self.critic_target = TwinQ(tau_dim, act_dim, config.hidden)
+        self.critic_target.load_state_dict(self.critic.state_dict())
+        self.critic_target.requires_grad_(False)
+        self.log_alpha = nn.Parameter(torch.zeros(()))  # alpha_D
+        self.log_alpha_tau = nn.Parameter(torch.zeros(()))
+        self.target_entropy = -float(act_dim)
+        self.opts = {
+            "actor": torch.optim.Adam(self.actor.parameters(), lr=config.actor_lr),
+            "aux_actor": torch.optim.Adam(self.aux_actor.parameters(), lr=config.actor_lr),
+            "critic": torch.optim.Adam(self.critic.parameters(), lr=config.critic_lr),
+            "alpha": torch.optim.Adam([self.log_alpha], lr=config.alpha_lr),
+            "alpha_tau": torch.optim.Adam([self.log_alpha_tau], lr=config.alpha_lr),
+        }
+
+    def update(
+        self,
+        batch: dict[str, torch.Tensor],
+        valid: torch.Tensor,
+        reward_fn: RewardFn,
+        step: int,
+        rng: np.random.Generator,
+    ) -> dict[str, float]:
+        """One AD-SAC step on a batch of n-step windows (B, n, ...) with validity mask (B, n).
+
+        Rewards r_j = reward_fn(x^D_j, a_j) for every valid row, R = sum_j gamma^j r_j over the k
+        valid rows; the window's last valid row gives x'^D, x'^tau and done. Critic target:
+            a1 ~ pi^tau(x'^tau), a2 ~ pi^D(x'^D),
+            y = R + (1 - done) gamma^k min(Q1_targ(x'^tau, a1) - alpha_tau log pi^tau(a1|x'^tau),
+                                           Q2_targ(x'^tau, a2) - alpha_D log pi^D(a2|x'^D))
+        and MSE of Q1, Q2 at the first row's (x^tau, a). Every `policy_frequency` steps, as many actor
+        steps, each a fair coin between
+            pi^tau: alpha_tau log pi^tau(a|x^tau) - min_i Q_i(x^tau, a),  a ~ pi^tau(x^tau)
+            pi^D:   alpha_D log pi^D(a|x^D) - min_i Q_i(x^tau, a),          a ~ pi^D(x^D)
+        (the min of both critics, where the reference code used Q1), each with its temperature step.
+        Then Polyak averaging of the target critics.
+        """
+        cfg = self.config
+        b, n = valid.shape
+        maskf = valid.float()
+        with torch.no_grad():
+            rewards = reward_fn(batch["x"].reshape(b * n, -1), batch["action"].reshape(b * n, -1)).reshape(
+                b, n
+            )
+            discounts = cfg.gamma ** torch.arange(n, dtype=torch.float32)
+            ret = (rewards * maskf * discounts).sum(-1)
+            k = valid.sum(-1)
+            last = (k - 1).long()
+            pick = torch.arange(b)
+            next_x, next_tau = batch["next_x"][pick, last], batch["next_x_tau"][pick, last]
+            done = batch["terminated"][pick, last]
+            a1, lp1 = self.aux_actor.sample(next_tau)
+            a2, lp2 = self.actor.sample(next_x)
+            q1_t, _ = self.critic_target(next_tau, a1)
+            _, q2_t = self.critic_target(next_tau, a2)
+            soft = torch.min(q1_t - self.log_alpha_tau.exp() * lp1, q2_t - self.log_alpha.exp() * lp2)
+            target = ret + (1 - done) * cfg.gamma**k * soft
+        x_tau, action, x = batch["x_tau"][:, 0], batch["action"][:, 0], batch["x"][:, 0]
+        q1, q2 = self.critic(x_tau, action)
+        critic_loss = F.mse_loss(q1, target) + F.mse_loss(q2, target)
+        self._step("critic", critic_loss)
+        metrics = {
+            "critic_loss": critic_loss.item(),
+            "q": q1.mean().item(),
+            "reward": rewards[valid].mean().item(),
+        }
+
+        if step % cfg.policy_frequency == 0:
+            self.critic.requires_grad_(False)
+            for _ in range(cfg.policy_frequency):
+                aux = rng.random() < 0.5
+                actor, obs, log_alpha, name = (
+                    (self.aux_actor, x_tau, self.log_alpha_tau, "aux_actor")
+                    if aux
+                    else (self.actor, x, self.log_alpha, "actor")
+                )
+                a, log_prob = actor.sample(obs)
+                q1_pi, q2_pi = self.critic(x_tau, a)
+                self._step(name, (log_alpha.exp().detach() * log_prob - torch.min(q1_pi, q2_pi)).mean())
+                alpha_name = "alpha_tau" if aux else "alpha"
+                self._step(alpha_name, -(log_alpha * (log_prob.detach() + self.target_entropy)).mean())
+            self.critic.requires_grad_(True)
+            metrics.update(alpha=self.log_alpha.exp().item(), alpha_tau=self.log_alpha_tau.exp().item())
+
+        with torch.no_grad():
+            for p, p_targ in zip(self.critic.parameters(), self.critic_target.parameters(), strict=True):
+                p_targ.lerp_(p, cfg.tau)
+        return metrics
+
+    def _step(self, name: str, loss: torch.Tensor) -> None:
+        opt = self.opts[name]
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+
+    def optim_state(self) -> dict[str, object]:
+        return {k: opt.state_dict() for k, opt in self.opts.items()}
+
+    def load_optim_state(self, state: dict[str, object]) -> None:
+        for k, v in state.items():
+            self.opts[k].load_state_dict(v)

@@ -1,0 +1,83 @@
+"""The one discriminator of the adversarial trainers (IDRL, DAC): loss, gradient penalty, reward."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from idrl.nets import mlp
+
+
+@dataclass(frozen=True)
+class DiscriminatorConfig:
+    """DAC's discriminator (256-tanh-256-tanh-1) with the paper's options."""
+
+    hidden: tuple[int, ...] = (256, 256)
+    lr: float = 3e-4
+    grad_penalty: float = 10.0
+    entropy_weight: float = 1e-3
+    form: str = "airl"  # "airl": D = exp(R) / (exp(R) + pi(a|x)) (the paper's); "logit": D = sigmoid(R)
+    delta: float = 1e-8  # the paper's marginal constant in the reward; not given there: our choice
+
+
+class Discriminator(nn.Module):
+    """R_theta(x, a): an MLP on the concatenated input; D = sigmoid(R - log pi) or sigmoid(R)."""
+
+    def __init__(self, x_dim: int, act_dim: int, config: DiscriminatorConfig) -> None:
+        super().__init__()
+        self.config = config
+        self.net = mlp(x_dim + act_dim, 1, config.hidden, activation=nn.Tanh)
+        self.opt = torch.optim.Adam(self.net.parameters(), lr=config.lr)
+
+    def logit(self, x: torch.Tensor, action: torch.Tensor, log_pi: torch.Tensor | None) -> torch.Tensor:
+        """log D - log(1 - D): R(x, a) - log pi(a|x) in the AIRL form, R(x, a) in the logit form."""
+        r = self.net(torch.cat([x, action], dim=-1)).squeeze(-1)
+        return r - log_pi if self.config.form == "airl" else r
+
+    def update(
+        self,
+        expert: tuple[torch.Tensor, torch.Tensor, torch.Tensor | None],
+        policy: tuple[torch.Tensor, torch.Tensor, torch.Tensor | None],
+    ) -> dict[str, float]:
+        """One step on the paper's Eq. (disc_loss), expert samples as positives:
+
+            L = -E_exp[log D(x, a)] - E_replay[log(1 - D(x, a))] + L_grad + L_entropy
+
+        (the off-policy form, without importance weights). L_grad = w_gp E[(||grad_z R(z)||_2 - 1)^2]
+        at per-sample interpolates z = u (x, a)_replay + (1 - u) (x, a)_expert, u ~ U(0, 1), on R's input
+        (the policy's log pi is not a function of theta); L_entropy = -w_ent E[H(Bernoulli(D))].
+        Each tuple is (x, action, log pi(action|x) under the current policy, or None for "logit").
+        """
+        cfg = self.config
+        logit_e, logit_p = self.logit(*expert), self.logit(*policy)
+        bce = F.binary_cross_entropy_with_logits(
+            logit_e, torch.ones_like(logit_e)
+        ) + F.binary_cross_entropy_with_logits(logit_p, torch.zeros_like(logit_p))
+        logits = torch.cat([logit_e, logit_p])
+        entropy = (
+            F.softplus(logits) - logits * torch.sigmoid(logits)
+        ).mean()  # Bernoulli entropy from logits
+        z_e, z_p = torch.cat(expert[:2], dim=-1), torch.cat(policy[:2], dim=-1)
+        u = torch.rand(len(z_e), 1)
+        z = (u * z_p + (1 - u) * z_e).requires_grad_(True)
+        (grad,) = torch.autograd.grad(self.net(z).sum(), z, create_graph=True)
+        penalty = ((grad.norm(dim=-1) - 1) ** 2).mean()
+        loss = bce + cfg.grad_penalty * penalty - cfg.entropy_weight * entropy
+        self.opt.zero_grad()
+        loss.backward()
+        self.opt.step()
+        return {
+            "disc_loss": bce.item(),
+            "disc_grad_penalty": penalty.item(),
+            "disc_expert_accuracy": (logit_e > 0).float().mean().item(),
+            "disc_replay_accuracy": (logit_p < 0).float().mean().item(),
+        }
+
+    @torch.no_grad()
+    def reward(self, x: torch.Tensor, action: torch.Tensor, log_pi: torch.Tensor | None) -> torch.Tensor:
+        """The paper's Eq. (reward_design): log(D + delta) - log(1 - D + delta), discriminator frozen."""
+        d = torch.sigmoid(self.logit(x, action, log_pi))
+        return torch.log(d + self.config.delta) - torch.log(1 - d + self.config.delta)

@@ -1,0 +1,189 @@
+"""IDRL (the paper's Algorithm 1): off-policy adversarial IRL on augmented states, optimised by AD-SAC.
+
+Per environment step, after `learning_starts`: one discriminator step on an expert batch of
+augmented transitions (x_t, a_t) rebuilt from the dataset against a replay batch, then one AD-SAC
+step whose rewards the frozen discriminator computes afresh for the sampled batch. The
+environment's own reward is never used (only logged as the evaluation return).
+
+Not implemented yet: DAC's absorbing states for true terminations (terminations are handled by the
+usual done mask); see docs/ and the issue note.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from idrl.data.loader import choose_episodes, load_dataset
+from idrl.data.samplers import AugmentedSampler
+from idrl.delay import DelayLine, augmented_space, check_delay
+from idrl.envs import TASKS, make_env
+from idrl.errors import IdrlError
+from idrl.experts.teacher import actor_spec
+from idrl.policy import ActorPolicy, PolicySpec, RandomPolicy
+from idrl.train.adsac import ADSAC, ADSACConfig, SequenceReplay
+from idrl.train.discriminator import Discriminator, DiscriminatorConfig
+from idrl.train.evaluate import evaluate
+from idrl.train.loop import VALIDATION_SEED, LoopConfig, prepare_run_dir, run_loop
+
+
+@dataclass(frozen=True)
+class IDRLConfig:
+    """An IDRL run; saved as config.json, from which it can be repeated."""
+
+    dataset: str
+    n_traj: int | None = None  # None: every trajectory of the dataset
+    steps: int | None = None  # None: the paper's budget (100k InvertedPendulum, 1M others)
+    seed: int = 0
+    aux_delay: int = 0  # tau; 0: the true current state
+    eval_every: int = 5_000
+    eval_episodes: int = 10
+    checkpoint_every: int = 20_000
+    threads: int = 1
+    adsac: ADSACConfig = field(default_factory=ADSACConfig)
+    disc: DiscriminatorConfig = field(default_factory=DiscriminatorConfig)
+
+
+class IDRLAgent:
+    """Collects in the delayed environment with pi^D; trains discriminator then AD-SAC each step."""
+
+    def __init__(self, config: IDRLConfig, expert: AugmentedSampler, spec: PolicySpec, obs_dim: int) -> None:
+        cfg = config.adsac
+        self.config, self.expert, self.spec = config, expert, spec
+        act_dim, tau = spec.act_dim, config.aux_delay
+        tau_dim = obs_dim + tau * act_dim
+        self.low, self.high = (
+            np.asarray(spec.action_low, np.float32),
+            np.asarray(spec.action_high, np.float32),
+        )
+        self.adsac = ADSAC(spec.obs_dim, tau_dim, act_dim, self.low, self.high, cfg)
+        self.disc = Discriminator(spec.obs_dim, act_dim, config.disc)
+        self.replay = SequenceReplay(cfg.buffer_size, spec.obs_dim, tau_dim, act_dim)
+        self.line = DelayLine(tau)  # x^tau from the true states the simulator reports
+        self._pre = np.zeros((tau, act_dim), np.float32)
+
+    def _log_pi(self, x: torch.Tensor, a: torch.Tensor) -> torch.Tensor | None:
+        return self.adsac.actor.log_prob(x, a) if self.disc.config.form == "airl" else None
+
+    def begin_episode(self, obs: np.ndarray, info: dict[str, Any]) -> None:
+        self.line.reset(info["state"], self._pre)
+
+    def act(self, obs: np.ndarray, step: int, rng: np.random.Generator) -> np.ndarray:
+        if step < self.config.adsac.learning_starts:
+            return rng.uniform(self.low, self.high).astype(np.float32)
+        with torch.no_grad():
+            return self.adsac.actor.sample(torch.as_tensor(obs[None], dtype=torch.float32))[0][0].numpy()
+
+    def observe(self, obs, action, reward, next_obs, terminated, truncated, info) -> None:
+        x_tau = self.line.augmented()
+        self.line.push(action, info["state"])
+        self.replay.add(
+            x=obs, x_tau=x_tau, action=action, next_x=next_obs, next_x_tau=self.line.augmented(),
+            terminated=float(terminated), end=terminated or truncated,
+        )  # fmt: skip
+
+    def update(self, step: int, rng: np.random.Generator) -> dict[str, float] | None:
+        cfg = self.config.adsac
+        if step < cfg.learning_starts:
+            return None
+        expert = self.expert.sample(cfg.batch_size)
+        rows, _ = self.replay.windows(self.replay.sample_rows(cfg.batch_size, rng), 1)
+        x_p, a_p = rows["x"][:, 0], rows["action"][:, 0]
+        with torch.no_grad():
+            lp_e, lp_p = self._log_pi(expert.x, expert.action), self._log_pi(x_p, a_p)
+        metrics = self.disc.update((expert.x, expert.action, lp_e), (x_p, a_p, lp_p))
+
+        def reward(x: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
+            return self.disc.reward(x, a, self._log_pi(x, a))
+
+        batch, valid = self.replay.windows(self.replay.sample_rows(cfg.batch_size, rng), cfg.n_step)
+        metrics.update(self.adsac.update(batch, valid, reward, step, rng))
+        return metrics
+
+    def policy(self) -> ActorPolicy:
+        return ActorPolicy(self.spec, copy.deepcopy(self.adsac.actor))
+
+    def state_dict(self) -> dict[str, object]:
+        return {
+            "model": self.adsac.state_dict(),
+            "optim": self.adsac.optim_state(),
+            "disc": self.disc.state_dict(),
+            "disc_optim": self.disc.opt.state_dict(),
+            "replay": self.replay.state_dict(),
+            "expert_rng": self.expert.rng.bit_generator.state,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.adsac.load_state_dict(state["model"])
+        self.adsac.load_optim_state(state["optim"])
+        self.disc.load_state_dict(state["disc"])
+        self.disc.opt.load_state_dict(state["disc_optim"])
+        self.replay.load_state_dict(state["replay"])
+        self.expert.rng.bit_generator.state = state["expert_rng"]
+
+
+def train_idrl(config: IDRLConfig, run_dir: Path, resume: bool = False, progress: bool = True) -> dict:
+    """Train (or resume) IDRL on `config.dataset` in `run_dir`; returns result.json's content."""
+    data = load_dataset(config.dataset)
+    meta = data.meta
+    delay = meta.delay
+    if not 0 <= check_delay(config.aux_delay) < max(delay, 1):
+        raise IdrlError(
+            f"--aux-delay must lie in 0..{max(delay - 1, 0)} for a dataset with delay {delay}, got {config.aux_delay}"
+        )
+    steps = config.steps or (TASKS[meta.env_id].train_steps if meta.env_id in TASKS else 1_000_000)
+    config = IDRLConfig(**{**asdict(config), "steps": steps, "adsac": config.adsac, "disc": config.disc})
+    run_dir = Path(run_dir)
+    prepare_run_dir(run_dir, {**asdict(config), "dataset_path": str(data.path)}, resume)
+    torch.set_num_threads(config.threads)
+    torch.manual_seed(config.seed)
+    episodes = choose_episodes(data.num_episodes, config.n_traj, seed=config.seed)
+    expert = AugmentedSampler(data, episodes=episodes, seed=config.seed)
+    with make_env(meta.env_id, 0) as env:
+        obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+        low, high = env.action_space.low, env.action_space.high
+        x_dim = augmented_space(env.observation_space, env.action_space, delay).shape[0]
+        random_policy = RandomPolicy(env.action_space)
+    spec = actor_spec(
+        "idrl",
+        meta.env_id,
+        delay,
+        "augmented",
+        x_dim,
+        act_dim,
+        config.adsac.hidden,
+        low,
+        high,
+        meta.pre_actions.value,
+    )
+    agent = IDRLAgent(config, expert, spec, obs_dim)
+    random_return = evaluate(
+        random_policy, meta.env_id, delay, config.eval_episodes, VALIDATION_SEED, meta.pre_actions
+    ).mean
+    expert_return = meta.return_mean
+
+    def normalised(step: int, value: float) -> dict[str, float]:
+        return {"eval/normalised_score": (value - random_return) / (expert_return - random_return)}
+
+    loop = LoopConfig(
+        env_id=meta.env_id, delay=delay, observation="augmented", pre_actions=meta.pre_actions.value, steps=steps,
+        seed=config.seed, eval_every=config.eval_every, eval_episodes=config.eval_episodes,
+        checkpoint_every=config.checkpoint_every,
+    )  # fmt: skip
+    result = run_loop(
+        agent, loop, run_dir, resume, progress, desc=f"idrl {meta.env_id} D={delay}", on_eval=normalised
+    )
+    result.update(
+        dataset=data.name, n_traj=len(episodes), expert_return=expert_return, random_return=random_return
+    )
+    result["final_normalised_score"] = normalised(0, result["final_validation_return"])[
+        "eval/normalised_score"
+    ]
+    (run_dir / "result.json").write_text(json.dumps(result, indent=2))
+    return result

@@ -1,0 +1,103 @@
+"""IDRL: the discriminator separates expert from random data, rewards are finite, resume is exact."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from conftest import PENDULUM
+from helpers import collect_both
+
+from idrl.data.loader import load_dataset
+from idrl.data.samplers import AugmentedSampler
+from idrl.errors import IdrlError
+from idrl.policy import load_policy
+from idrl.train.adsac import ADSACConfig, SequenceReplay
+from idrl.train.discriminator import Discriminator, DiscriminatorConfig
+from idrl.train.idrl_trainer import IDRLConfig, train_idrl
+
+TINY = ADSACConfig(hidden=(32, 32), learning_starts=100, batch_size=32, buffer_size=2000)
+TINY_DISC = DiscriminatorConfig(hidden=(32, 32))
+
+
+def tiny(dataset: str, steps: int, **kw: object) -> IDRLConfig:
+    return IDRLConfig(
+        dataset=dataset,
+        steps=steps,
+        eval_every=200,
+        eval_episodes=2,
+        checkpoint_every=100,
+        adsac=TINY,
+        disc=TINY_DISC,
+        **kw,
+    )
+
+
+@pytest.fixture
+def pendulum_dataset() -> str:
+    _, path = collect_both(PENDULUM, 3, 3, dataset_id="test/pendulum-d3-v0")
+    return str(path)
+
+
+def test_windows_stop_at_episode_ends_and_the_cursor() -> None:
+    replay = SequenceReplay(10, 1, 1, 1)
+    for t in range(6):
+        replay.add(
+            x=[t], x_tau=[t], action=[0], next_x=[t + 1], next_x_tau=[t + 1], terminated=0.0, end=t == 2
+        )
+    rows, valid = replay.windows(np.array([0, 1, 2, 4, 5]), 3)
+    np.testing.assert_array_equal(valid.numpy(), [[1, 1, 1], [1, 1, 0], [1, 0, 0], [1, 1, 0], [1, 0, 0]])
+    assert rows["x"][0, 2, 0] == 2
+
+
+@pytest.mark.parametrize("form", ["airl", "logit"])
+def test_discriminator_separates_expert_from_random_data(form: str, capsys) -> None:
+    """The shipped InvertedPendulum-v4 D=5 expert's augmented transitions against a random policy's."""
+    from idrl.data.collect import CollectConfig, collect
+
+    torch.manual_seed(0)
+    expert = AugmentedSampler(load_dataset(collect(CollectConfig(n_episodes=2, num_envs=2), progress=False)))
+    random = AugmentedSampler(
+        load_dataset(collect(CollectConfig(n_episodes=50, policy="random"), progress=False))
+    )
+    disc = Discriminator(9, 1, DiscriminatorConfig(form=form))  # the defaults, gradient penalty included
+
+    def inputs(batch) -> tuple:
+        # The generator here is the uniform random policy on [-3, 3]: log pi = -log 6 everywhere.
+        return batch.x, batch.action, torch.full((len(batch.x),), -np.log(6.0)) if form == "airl" else None
+
+    for _ in range(800):
+        metrics = disc.update(inputs(expert.sample(128)), inputs(random.sample(128)))
+    assert metrics["disc_expert_accuracy"] > 0.75 and metrics["disc_replay_accuracy"] > 0.75
+    r_e, r_p = disc.reward(*inputs(expert.sample(512))), disc.reward(*inputs(random.sample(512)))
+    assert torch.isfinite(r_e).all() and torch.isfinite(r_p).all() and r_e.mean() > r_p.mean() + 0.5
+
+
+def test_trains_and_exports_the_long_delay_actor(pendulum_dataset: str, tmp_path: Path) -> None:
+    result = train_idrl(tiny(pendulum_dataset, 400), tmp_path / "run", progress=False)
+    assert np.isfinite(result["final_validation_return"]) and result["n_traj"] == 3
+    policy = load_policy(tmp_path / "run" / "policy")
+    assert policy.spec.name == "idrl" and policy.spec.observation == "augmented" and policy.spec.delay == 3
+
+
+def test_resume_repeats_the_run_exactly(pendulum_dataset: str, tmp_path: Path) -> None:
+    train_idrl(tiny(pendulum_dataset, 600), tmp_path / "straight", progress=False)
+    train_idrl(tiny(pendulum_dataset, 300), tmp_path / "resumed", progress=False)
+    train_idrl(tiny(pendulum_dataset, 600), tmp_path / "resumed", resume=True, progress=False)
+    a = load_policy(tmp_path / "straight" / "policy").actor.state_dict()
+    b = load_policy(tmp_path / "resumed" / "policy").actor.state_dict()
+    assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_aux_delay_supported_and_bounded(pendulum_dataset: str, tmp_path: Path) -> None:
+    result = train_idrl(tiny(pendulum_dataset, 200, aux_delay=2), tmp_path / "tau", progress=False)
+    assert np.isfinite(result["final_validation_return"])
+    with pytest.raises(IdrlError, match=r"--aux-delay must lie in 0\.\.2"):
+        train_idrl(tiny(pendulum_dataset, 200, aux_delay=3), tmp_path / "bad", progress=False)
+
+
+def test_expert_batches_come_from_the_chosen_trajectories(pendulum_dataset: str) -> None:
+    data = load_dataset(pendulum_dataset)
+    assert AugmentedSampler(data, episodes=[1]).num_transitions == data.lengths[1]
