@@ -59,6 +59,60 @@ def collect(quiet: bool, **options: object) -> None:
     click.echo(f"wrote {path}")
 
 
+@cli.command()
+@click.option("--dataset", required=True, help="A dataset id or path.")
+@click.option("--algo", type=click.Choice(["idrl"]), default="idrl", show_default=True)
+@click.option(
+    "--steps", type=int, default=None, help="Environment steps [default: 100k InvertedPendulum, 1M others]."
+)
+@click.option(
+    "--n-traj", type=int, default=None, help="Use K demonstrations, chosen reproducibly [default: all]."
+)
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option(
+    "--aux-delay", type=int, default=0, show_default=True, help="tau of AD-SAC (0: the true state)."
+)
+@click.option("--eval-every", type=int, default=5_000, show_default=True)
+@click.option("--threads", type=int, default=1, show_default=True, help="Torch threads (1 is fastest here).")
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False),
+    default=None,
+    help="Run folder [default: runs/<algo>/<dataset>/...].",
+)
+@click.option("--resume", is_flag=True, help="Continue the run in --out from its checkpoint.")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+def train(algo: str, out: str | None, resume: bool, quiet: bool, **options: object) -> None:
+    """Recover the expert's behaviour from a delayed-demonstration dataset."""
+    from idrl.train.idrl_trainer import IDRLConfig, train_idrl
+
+    config = IDRLConfig(**options)
+    name = str(config.dataset).rstrip("/").replace("/", "_")
+    run_dir = Path(out) if out else Path("runs") / algo / name / f"n{config.n_traj or 'all'}-s{config.seed}"
+    result = train_idrl(config, run_dir, resume=resume, progress=not quiet)
+    click.echo(
+        f"{algo}: validation return {result['final_validation_return']:.1f} "
+        f"(normalised {result['final_normalised_score']:.3f}) -> {run_dir}"
+    )
+
+
+@cli.command("eval")
+@click.option("--policy", "policy_path", required=True, help="A policy folder.")
+@click.option("--episodes", type=int, default=20, show_default=True)
+def eval_policy(policy_path: str, episodes: int) -> None:
+    """Mean and std return of a policy over deterministic episodes in its delayed task (report seeds)."""
+    from idrl.experts.zoo import evaluate_policy
+    from idrl.policy import load_policy
+
+    policy = load_policy(policy_path)
+    result = evaluate_policy(policy, episodes)
+    spec = policy.spec
+    click.echo(
+        f"{spec.name} {spec.env_id} D={spec.delay}: return {result['return_mean']:.2f} +- {result['return_std']:.2f} "
+        f"over {episodes} episodes"
+    )
+
+
 @cli.group()
 def expert() -> None:
     """Train delayed experts: the delay-free SAC teacher, then VDPO per delay."""
@@ -134,21 +188,7 @@ def expert_train(
     )
 
 
-@expert.command("eval")
-@click.option("--policy", "policy_path", required=True, help="A policy folder (or a zoo entry).")
-@click.option("--episodes", type=int, default=20, show_default=True)
-def expert_eval(policy_path: str, episodes: int) -> None:
-    """Mean and std return over deterministic episodes in the policy's delayed task (report seeds)."""
-    from idrl.experts.zoo import evaluate_policy
-    from idrl.policy import load_policy
-
-    policy = load_policy(policy_path)
-    result = evaluate_policy(policy, episodes)
-    spec = policy.spec
-    click.echo(
-        f"{spec.name} {spec.env_id} D={spec.delay}: return {result['return_mean']:.2f} +- {result['return_std']:.2f} "
-        f"over {episodes} episodes"
-    )
+expert.add_command(eval_policy, "eval")
 
 
 @expert.command("ship")
