@@ -75,6 +75,31 @@ def test_discriminator_separates_expert_from_random_data(form: str, capsys) -> N
     assert torch.isfinite(r_e).all() and torch.isfinite(r_p).all() and r_e.mean() > r_p.mean() + 0.5
 
 
+def test_terminations_lead_into_the_absorbing_state(tmp_path: Path) -> None:
+    """InvertedPendulum episodes of a fresh policy end by falling: absorbing rows must appear."""
+    from idrl.data.collect import CollectConfig, collect
+
+    path = collect(CollectConfig(n_episodes=3, policy="random", delay=2), progress=False)
+    cfg = IDRLConfig(
+        dataset=str(path),
+        steps=150,
+        eval_every=150,
+        eval_episodes=1,
+        checkpoint_every=50,
+        adsac=TINY,
+        disc=TINY_DISC,
+    )
+    result = train_idrl(cfg, tmp_path / "run", progress=False)
+    assert np.isfinite(result["final_validation_return"])
+    state = torch.load(tmp_path / "run" / "checkpoint.pt", weights_only=True)["replay"]
+    absorbing = state["absorbing"].numpy().astype(bool)
+    assert absorbing.any()
+    # every absorbing row follows a terminal row leading into it, and ends its window
+    before = np.flatnonzero(absorbing) - 1
+    assert np.all(state["next_absorbing"].numpy()[before] == 1) and np.all(state["end"].numpy()[absorbing])
+    assert np.all(state["terminated"].numpy() == 0)  # with absorbing states nothing is terminal
+
+
 def test_trains_and_exports_the_long_delay_actor(pendulum_dataset: str, tmp_path: Path) -> None:
     result = train_idrl(tiny(pendulum_dataset, 400), tmp_path / "run", progress=False)
     assert np.isfinite(result["final_validation_return"]) and result["n_traj"] == 3

@@ -34,6 +34,7 @@ class ADSACConfig:
     learning_starts: int = 5_000
     policy_frequency: int = 2
     buffer_size: int = 1_000_000
+    absorbing: bool = True  # DAC's absorbing states: indicator input to critics, bootstrap through ends
 
 
 class SequenceReplay:
@@ -49,11 +50,14 @@ class SequenceReplay:
             "next_x_tau": np.zeros((capacity, tau_dim), np.float32),
             "terminated": np.zeros(capacity, np.float32),
             "end": np.zeros(capacity, bool),  # terminated or truncated: no window continues past it
+            "absorbing": np.zeros(capacity, np.float32),  # DAC's absorbing transition
+            "next_absorbing": np.zeros(capacity, np.float32),
         }
 
     def add(self, **row: object) -> None:
-        for key, value in row.items():
-            self.arrays[key][self.cursor] = value
+        """Write one row; fields not given are zero."""
+        for key, value in self.arrays.items():
+            value[self.cursor] = row.get(key, 0)
         self.cursor = (self.cursor + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
 
@@ -85,7 +89,7 @@ class SequenceReplay:
             v[: self.size] = state[k].numpy()
 
 
-RewardFn = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]  # (x^D, a) -> r
+RewardFn = Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]  # (x^D, a, absorbing) -> r
 
 
 class ADSAC(nn.Module):
@@ -99,8 +103,9 @@ class ADSAC(nn.Module):
             x_dim, act_dim, config.hidden, lo, hi
         )  # pi^D: acts and is exported
         self.aux_actor = SquashedGaussianActor(tau_dim, act_dim, config.hidden, lo, hi)  # pi^tau
-        self.critic = TwinQ(tau_dim, act_dim, config.hidden)
-        self.critic_target = TwinQ(tau_dim, act_dim, config.hidden)
+        critic_dim = tau_dim + int(config.absorbing)
+        self.critic = TwinQ(critic_dim, act_dim, config.hidden)
+        self.critic_target = TwinQ(critic_dim, act_dim, config.hidden)
         self.critic_target.load_state_dict(self.critic.state_dict())
         self.critic_target.requires_grad_(False)
         self.log_alpha = nn.Parameter(torch.zeros(()))  # alpha_D
@@ -124,7 +129,7 @@ class ADSAC(nn.Module):
     ) -> dict[str, float]:
         """One AD-SAC step on a batch of n-step windows (B, n, ...) with validity mask (B, n).
 
-        Rewards r_j = reward_fn(x^D_j, a_j) for every valid row, R = sum_j gamma^j r_j over the k
+        Rewards r_j = reward_fn(x^D_j, a_j, absorbing_j) for every valid row, R = sum_j gamma^j r_j over the k
         valid rows; the window's last valid row gives x'^D, x'^tau and done. Critic target:
             a1 ~ pi^tau(x'^tau), a2 ~ pi^D(x'^D),
             y = R + (1 - done) gamma^k min(Q1_targ(x'^tau, a1) - alpha_tau log pi^tau(a1|x'^tau),
@@ -134,30 +139,36 @@ class ADSAC(nn.Module):
             pi^tau: alpha_tau log pi^tau(a|x^tau) - min_i Q_i(x^tau, a),  a ~ pi^tau(x^tau)
             pi^D:   alpha_D log pi^D(a|x^D) - min_i Q_i(x^tau, a),          a ~ pi^D(x^D)
         (the min of both critics, where the reference code used Q1), each with its temperature step.
-        Then Polyak averaging of the target critics.
+        Then Polyak averaging of the target critics. With absorbing states, the critics' input x^tau
+        carries DAC's indicator, and a true termination leads into the absorbing state (done = 0).
         """
         cfg = self.config
         b, n = valid.shape
         maskf = valid.float()
         with torch.no_grad():
-            rewards = reward_fn(batch["x"].reshape(b * n, -1), batch["action"].reshape(b * n, -1)).reshape(
-                b, n
+            flat = (
+                batch["x"].reshape(b * n, -1),
+                batch["action"].reshape(b * n, -1),
+                batch["absorbing"].reshape(-1),
             )
+            rewards = reward_fn(*flat).reshape(b, n)
             discounts = cfg.gamma ** torch.arange(n, dtype=torch.float32)
             ret = (rewards * maskf * discounts).sum(-1)
             k = valid.sum(-1)
             last = (k - 1).long()
             pick = torch.arange(b)
             next_x, next_tau = batch["next_x"][pick, last], batch["next_x_tau"][pick, last]
+            next_critic_in = self._critic_input(next_tau, batch["next_absorbing"][pick, last])
             done = batch["terminated"][pick, last]
             a1, lp1 = self.aux_actor.sample(next_tau)
             a2, lp2 = self.actor.sample(next_x)
-            q1_t, _ = self.critic_target(next_tau, a1)
-            _, q2_t = self.critic_target(next_tau, a2)
+            q1_t, _ = self.critic_target(next_critic_in, a1)
+            _, q2_t = self.critic_target(next_critic_in, a2)
             soft = torch.min(q1_t - self.log_alpha_tau.exp() * lp1, q2_t - self.log_alpha.exp() * lp2)
             target = ret + (1 - done) * cfg.gamma**k * soft
         x_tau, action, x = batch["x_tau"][:, 0], batch["action"][:, 0], batch["x"][:, 0]
-        q1, q2 = self.critic(x_tau, action)
+        critic_in = self._critic_input(x_tau, batch["absorbing"][:, 0])
+        q1, q2 = self.critic(critic_in, action)
         critic_loss = F.mse_loss(q1, target) + F.mse_loss(q2, target)
         self._step("critic", critic_loss)
         metrics = {
@@ -176,7 +187,7 @@ class ADSAC(nn.Module):
                     else (self.actor, x, self.log_alpha, "actor")
                 )
                 a, log_prob = actor.sample(obs)
-                q1_pi, q2_pi = self.critic(x_tau, a)
+                q1_pi, q2_pi = self.critic(critic_in, a)
                 self._step(name, (log_alpha.exp().detach() * log_prob - torch.min(q1_pi, q2_pi)).mean())
                 alpha_name = "alpha_tau" if aux else "alpha"
                 self._step(alpha_name, -(log_alpha * (log_prob.detach() + self.target_entropy)).mean())
@@ -187,6 +198,10 @@ class ADSAC(nn.Module):
             for p, p_targ in zip(self.critic.parameters(), self.critic_target.parameters(), strict=True):
                 p_targ.lerp_(p, cfg.tau)
         return metrics
+
+    def _critic_input(self, x_tau: torch.Tensor, absorbing: torch.Tensor) -> torch.Tensor:
+        """x^tau, with DAC's absorbing indicator appended when absorbing states are on."""
+        return torch.cat([x_tau, absorbing[:, None]], dim=-1) if self.config.absorbing else x_tau
 
     def _step(self, name: str, loss: torch.Tensor) -> None:
         opt = self.opts[name]

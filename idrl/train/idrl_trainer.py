@@ -5,8 +5,10 @@ augmented transitions (x_t, a_t) rebuilt from the dataset against a replay batch
 step whose rewards the frozen discriminator computes afresh for the sampled batch. The
 environment's own reward is never used (only logged as the evaluation return).
 
-Not implemented yet: DAC's absorbing states for true terminations (terminations are handled by the
-usual done mask); see docs/ and the issue note.
+True terminations lead into DAC's absorbing state (on by default, `ADSACConfig.absorbing`): the
+terminal row's next state is the absorbing state, an (absorbing, zero action, absorbing) row
+follows, critics and discriminator see an indicator input, and the expert batches carry one such
+row per terminated expert episode. Time-limit ends bootstrap as usual.
 """
 
 from __future__ import annotations
@@ -63,13 +65,33 @@ class IDRLAgent:
             np.asarray(spec.action_high, np.float32),
         )
         self.adsac = ADSAC(spec.obs_dim, tau_dim, act_dim, self.low, self.high, cfg)
-        self.disc = Discriminator(spec.obs_dim, act_dim, config.disc)
+        self.absorbing = cfg.absorbing
+        self.disc = Discriminator(spec.obs_dim + int(cfg.absorbing), act_dim, config.disc)
+        data, chosen = expert.data, expert.episodes
+        ends = data.step_starts[chosen] + data.lengths[chosen] - 1
+        self._expert_absorbing = (
+            int(data.terminations[ends].sum()) if cfg.absorbing else 0
+        )  # one row per ending
         self.replay = SequenceReplay(cfg.buffer_size, spec.obs_dim, tau_dim, act_dim)
         self.line = DelayLine(tau)  # x^tau from the true states the simulator reports
         self._pre = np.zeros((tau, act_dim), np.float32)
 
     def _log_pi(self, x: torch.Tensor, a: torch.Tensor) -> torch.Tensor | None:
         return self.adsac.actor.log_prob(x, a) if self.disc.config.form == "airl" else None
+
+    def _disc_x(self, x: torch.Tensor, absorbing: torch.Tensor) -> torch.Tensor:
+        return torch.cat([x, absorbing[:, None]], dim=-1) if self.absorbing else x
+
+    def _expert_batch(self, batch_size: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Expert (x, a, absorbing flag); absorbing rows in proportion to the terminated episodes."""
+        batch = self.expert.sample(batch_size)
+        x, action, flag = batch.x, batch.action, torch.zeros(batch_size)
+        if self._expert_absorbing:
+            share = self._expert_absorbing / (self.expert.num_transitions + self._expert_absorbing)
+            rows = torch.from_numpy(self.expert.rng.random(batch_size) < share)
+            x, action = x.masked_fill(rows[:, None], 0.0), action.masked_fill(rows[:, None], 0.0)
+            flag = rows.float()
+        return x, action, flag
 
     def begin_episode(self, obs: np.ndarray, info: dict[str, Any]) -> None:
         self.line.reset(info["state"], self._pre)
@@ -83,6 +105,10 @@ class IDRLAgent:
     def observe(self, obs, action, reward, next_obs, terminated, truncated, info) -> None:
         x_tau = self.line.augmented()
         self.line.push(action, info["state"])
+        if terminated and self.absorbing:  # into the absorbing state, which then loops on itself
+            self.replay.add(x=obs, x_tau=x_tau, action=action, next_absorbing=1.0)
+            self.replay.add(absorbing=1.0, next_absorbing=1.0, end=True)
+            return
         self.replay.add(
             x=obs, x_tau=x_tau, action=action, next_x=next_obs, next_x_tau=self.line.augmented(),
             terminated=float(terminated), end=terminated or truncated,
@@ -92,15 +118,17 @@ class IDRLAgent:
         cfg = self.config.adsac
         if step < cfg.learning_starts:
             return None
-        expert = self.expert.sample(cfg.batch_size)
+        x_e, a_e, flag_e = self._expert_batch(cfg.batch_size)
         rows, _ = self.replay.windows(self.replay.sample_rows(cfg.batch_size, rng), 1)
-        x_p, a_p = rows["x"][:, 0], rows["action"][:, 0]
+        x_p, a_p, flag_p = rows["x"][:, 0], rows["action"][:, 0], rows["absorbing"][:, 0]
         with torch.no_grad():
-            lp_e, lp_p = self._log_pi(expert.x, expert.action), self._log_pi(x_p, a_p)
-        metrics = self.disc.update((expert.x, expert.action, lp_e), (x_p, a_p, lp_p))
+            lp_e, lp_p = self._log_pi(x_e, a_e), self._log_pi(x_p, a_p)
+        metrics = self.disc.update(
+            (self._disc_x(x_e, flag_e), a_e, lp_e), (self._disc_x(x_p, flag_p), a_p, lp_p)
+        )
 
-        def reward(x: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
-            return self.disc.reward(x, a, self._log_pi(x, a))
+        def reward(x: torch.Tensor, a: torch.Tensor, absorbing: torch.Tensor) -> torch.Tensor:
+            return self.disc.reward(self._disc_x(x, absorbing), a, self._log_pi(x, a))
 
         batch, valid = self.replay.windows(self.replay.sample_rows(cfg.batch_size, rng), cfg.n_step)
         metrics.update(self.adsac.update(batch, valid, reward, step, rng))
