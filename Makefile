@@ -6,7 +6,7 @@ PY := $(VENV)/bin/python
 TORCH ?= torch==2.13.0
 DEMO_ROOT ?= runs/demo-datasets
 
-.PHONY: setup demo test bench-loader
+.PHONY: setup demo test bench-loader bench-train bench-collect
 
 setup: $(VENV)/.installed
 
@@ -28,3 +28,10 @@ test: setup
 
 bench-loader: setup
 	$(PY) bench/loader.py --out results/bench-loader.json
+
+bench-train: setup
+	test -x bench/.venv-sb3/bin/python || (python3 -m venv bench/.venv-sb3 && bench/.venv-sb3/bin/pip install --quiet "$(TORCH)" && bench/.venv-sb3/bin/pip install --quiet stable-baselines3 "gymnasium[mujoco]")
+	$(PY) bench/train_speed.py --sb3-python bench/.venv-sb3/bin/python --out results/bench-train-speed.json
+
+bench-collect: setup
+	$(PY) bench/collect.py --out results/bench-collect.json
