@@ -76,6 +76,7 @@ def main() -> None:
 
     torch.set_num_threads(1)
     runs = []
+    commit = git_commit()  # the code that runs is the code of now
     with tempfile.TemporaryDirectory(prefix="idrl-bench-collect-") as tmp:
         policy, kind = policy_path(Path(tmp))
         runs.append(
@@ -100,7 +101,7 @@ def main() -> None:
     result = {
         "benchmark": "collect",
         "command": "python bench/collect.py " + " ".join(sys.argv[1:]),
-        "git_commit": git_commit(),
+        "git_commit": commit,
         "hardware": hardware(),
         "load_average_at_end": os.getloadavg(),
         "software": software_versions(),

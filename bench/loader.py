@@ -152,6 +152,7 @@ def main() -> None:
 
     from idrl.provenance import git_commit, hardware, software_versions
 
+    commit = git_commit()  # the code that runs is the code of now
     with tempfile.TemporaryDirectory(prefix="idrl-bench-") as tmp:
         root = Path(tmp)
         start = time.perf_counter()
@@ -177,7 +178,7 @@ def main() -> None:
     result = {
         "benchmark": "loader",
         "command": "python bench/loader.py " + " ".join(sys.argv[1:]),
-        "git_commit": git_commit(),
+        "git_commit": commit,
         "hardware": hardware(),
         "software": software_versions(),
         "torch_threads": 1,

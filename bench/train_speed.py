@@ -80,6 +80,7 @@ def main() -> None:
 
     torch.set_num_threads(args.threads)
     total = args.warmup + args.steps
+    commit = git_commit()  # the code that runs is the code of now
     runs = []
     child = SB3_CHILD.format(threads=args.threads, warmup=args.warmup, steps=args.steps)
     out = subprocess.run([args.sb3_python, "-c", child], check=True, capture_output=True, text=True).stdout
@@ -115,7 +116,7 @@ def main() -> None:
     result = {
         "benchmark": "train-speed",
         "command": "python bench/train_speed.py " + " ".join(sys.argv[1:]),
-        "git_commit": git_commit(),
+        "git_commit": commit,
         "hardware": hardware(),
         "load_average_at_end": os.getloadavg(),
         "software": software_versions(),

@@ -10,15 +10,27 @@ from pathlib import Path
 
 
 def git_commit() -> str | None:
-    """The commit of the idrl checkout in use, if it is one."""
+    """The commit of the idrl checkout in use, with ``-dirty`` if its tracked files differ from it.
+
+    Call it when a run starts: the code that ran is the code of that moment.
+    """
     here = Path(__file__).resolve().parent
     try:
-        out = subprocess.run(
+        head = subprocess.run(
             ["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, timeout=5
+        )
+        status = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=here,
+            capture_output=True,
+            text=True,
+            timeout=5,
         )
     except (OSError, subprocess.SubprocessError):
         return None
-    return (out.stdout.strip() or None) if out.returncode == 0 else None
+    if head.returncode != 0 or not head.stdout.strip():
+        return None
+    return head.stdout.strip() + ("-dirty" if status.stdout.strip() else "")
 
 
 def software_versions() -> dict[str, str]:

@@ -77,7 +77,7 @@ class VDPOAgent:
         self.actor = SquashedGaussianActor(spec.obs_dim, spec.act_dim, config.hidden, low, high)
         self.belief_head = nn.Linear(config.hidden[-1], max(config.delay, 1) * obs_dim)
         params = [*self.actor.parameters(), *self.belief_head.parameters()]
-        self.opt = torch.optim.Adam(params, lr=config.lr)
+        self.opt = torch.optim.Adam(params, lr=config.lr, fused=True)
         self.size = 0  # every step is kept: the budget is small enough
         self.x = np.zeros((config.steps, spec.obs_dim), dtype=np.float32)
         self.targets = np.zeros(

@@ -112,11 +112,11 @@ class ADSAC(nn.Module):
         self.log_alpha_tau = nn.Parameter(torch.zeros(()))
         self.target_entropy = -float(act_dim)
         self.opts = {
-            "actor": torch.optim.Adam(self.actor.parameters(), lr=config.actor_lr),
-            "aux_actor": torch.optim.Adam(self.aux_actor.parameters(), lr=config.actor_lr),
-            "critic": torch.optim.Adam(self.critic.parameters(), lr=config.critic_lr),
-            "alpha": torch.optim.Adam([self.log_alpha], lr=config.alpha_lr),
-            "alpha_tau": torch.optim.Adam([self.log_alpha_tau], lr=config.alpha_lr),
+            "actor": torch.optim.Adam(self.actor.parameters(), lr=config.actor_lr, fused=True),
+            "aux_actor": torch.optim.Adam(self.aux_actor.parameters(), lr=config.actor_lr, fused=True),
+            "critic": torch.optim.Adam(self.critic.parameters(), lr=config.critic_lr, fused=True),
+            "alpha": torch.optim.Adam([self.log_alpha], lr=config.alpha_lr, fused=True),
+            "alpha_tau": torch.optim.Adam([self.log_alpha_tau], lr=config.alpha_lr, fused=True),
         }
 
     def update(

@@ -30,7 +30,7 @@ class Discriminator(nn.Module):
         super().__init__()
         self.config = config
         self.net = mlp(x_dim + act_dim, 1, config.hidden, activation=nn.Tanh)
-        self.opt = torch.optim.Adam(self.net.parameters(), lr=config.lr)
+        self.opt = torch.optim.Adam(self.net.parameters(), lr=config.lr, fused=True)
 
     def logit(self, x: torch.Tensor, action: torch.Tensor, log_pi: torch.Tensor | None) -> torch.Tensor:
         """log D - log(1 - D): R(x, a) - log pi(a|x) in the AIRL form, R(x, a) in the logit form."""
