@@ -52,6 +52,7 @@ class ManifestEntry:
     expert_sha256: str | None = None
     checksum: str | None = None
     software: dict[str, str] = field(default_factory=dict)
+    command: str | None = None  # how to regenerate it; filled in on writing
 
     def collect_config(self, root: str | None, force: bool) -> CollectConfig:
         return CollectConfig(
@@ -72,7 +73,8 @@ def write_manifest(entries: list[ManifestEntry], path: Path | None = None) -> No
 
     path = path or MANIFEST
     tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps({"format": 1, "datasets": [asdict(e) for e in entries]}, indent=2) + "\n")
+    rows = [{**asdict(e), "command": e.command or f"idrl datasets make {e.id}"} for e in entries]
+    tmp.write_text(json.dumps({"format": 1, "datasets": rows}, indent=2) + "\n")
     tmp.replace(path)
 
 
