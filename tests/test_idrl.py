@@ -126,3 +126,11 @@ def test_aux_delay_supported_and_bounded(pendulum_dataset: str, tmp_path: Path) 
 def test_expert_batches_come_from_the_chosen_trajectories(pendulum_dataset: str) -> None:
     data = load_dataset(pendulum_dataset)
     assert AugmentedSampler(data, episodes=[1]).num_transitions == data.lengths[1]
+
+
+def test_device_choice_is_checked(pendulum_dataset: str, tmp_path: Path) -> None:
+    if not torch.cuda.is_available():
+        with pytest.raises(IdrlError, match="no CUDA device"):
+            train_idrl(tiny(pendulum_dataset, 100, device="cuda"), tmp_path / "cuda", progress=False)
+    with pytest.raises(IdrlError, match="--device must be"):
+        train_idrl(tiny(pendulum_dataset, 100, device="tpu"), tmp_path / "tpu", progress=False)

@@ -64,7 +64,9 @@ class SequenceReplay:
     def sample_rows(self, batch_size: int, rng: np.random.Generator) -> np.ndarray:
         return rng.integers(0, self.size, size=batch_size)
 
-    def windows(self, start: np.ndarray, n: int) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
+    def windows(
+        self, start: np.ndarray, n: int, device: torch.device | None = None
+    ) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
         """Rows start .. start + n - 1 of each window (B, n, ...) and their validity mask (B, n)."""
         rows = (start[:, None] + np.arange(n)) % self.capacity
         valid = np.ones(rows.shape, bool)
@@ -73,7 +75,8 @@ class SequenceReplay:
                 self.arrays["end"][rows[:, j - 1]] | (rows[:, j] == self.cursor) | (rows[:, j] >= self.size)
             )
             valid[:, j] = valid[:, j - 1] & ~crosses
-        return {k: torch.from_numpy(v[rows]) for k, v in self.arrays.items()}, torch.from_numpy(valid)
+        batch = {k: torch.from_numpy(v[rows]).to(device) for k, v in self.arrays.items()}
+        return batch, torch.from_numpy(valid).to(device)
 
     def state_dict(self) -> dict[str, object]:
         n = self.size
@@ -152,11 +155,11 @@ class ADSAC(nn.Module):
                 batch["absorbing"].reshape(-1),
             )
             rewards = reward_fn(*flat).reshape(b, n)
-            discounts = cfg.gamma ** torch.arange(n, dtype=torch.float32)
+            discounts = cfg.gamma ** torch.arange(n, dtype=torch.float32, device=valid.device)
             ret = (rewards * maskf * discounts).sum(-1)
             k = valid.sum(-1)
             last = (k - 1).long()
-            pick = torch.arange(b)
+            pick = torch.arange(b, device=valid.device)
             next_x, next_tau = batch["next_x"][pick, last], batch["next_x_tau"][pick, last]
             next_critic_in = self._critic_input(next_tau, batch["next_absorbing"][pick, last])
             done = batch["terminated"][pick, last]

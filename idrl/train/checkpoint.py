@@ -32,9 +32,14 @@ def load_checkpoint(path: Path) -> dict[str, object]:
 
 def rng_state(rng: np.random.Generator) -> dict[str, object]:
     """A numpy generator's state plus torch's CPU generator, as checkpoint values."""
-    return {"numpy": rng.bit_generator.state, "torch": torch.get_rng_state()}
+    state = {"numpy": rng.bit_generator.state, "torch": torch.get_rng_state()}
+    if torch.cuda.is_available():
+        state["cuda"] = torch.cuda.get_rng_state_all()
+    return state
 
 
 def restore_rng(rng: np.random.Generator, state: dict[str, object]) -> None:
     rng.bit_generator.state = state["numpy"]
     torch.set_rng_state(state["torch"])
+    if "cuda" in state and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(state["cuda"])

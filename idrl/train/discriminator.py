@@ -61,7 +61,7 @@ class Discriminator(nn.Module):
             F.softplus(logits) - logits * torch.sigmoid(logits)
         ).mean()  # Bernoulli entropy from logits
         z_e, z_p = torch.cat(expert[:2], dim=-1), torch.cat(policy[:2], dim=-1)
-        u = torch.rand(len(z_e), 1)
+        u = torch.rand(len(z_e), 1, device=z_e.device)
         z = (u * z_p + (1 - u) * z_e).requires_grad_(True)
         (grad,) = torch.autograd.grad(self.net(z).sum(), z, create_graph=True)
         penalty = ((grad.norm(dim=-1) - 1) ** 2).mean()

@@ -48,6 +48,7 @@ class IDRLConfig:
     eval_episodes: int = 10
     checkpoint_every: int = 20_000
     threads: int = 1
+    device: str = "auto"  # "auto": CUDA when available, else the CPU
     adsac: ADSACConfig = field(default_factory=ADSACConfig)
     disc: DiscriminatorConfig = field(default_factory=DiscriminatorConfig)
 
@@ -55,8 +56,16 @@ class IDRLConfig:
 class IDRLAgent:
     """Collects in the delayed environment with pi^D; trains discriminator then AD-SAC each step."""
 
-    def __init__(self, config: IDRLConfig, expert: AugmentedSampler, spec: PolicySpec, obs_dim: int) -> None:
+    def __init__(
+        self,
+        config: IDRLConfig,
+        expert: AugmentedSampler,
+        spec: PolicySpec,
+        obs_dim: int,
+        device: torch.device,
+    ) -> None:
         cfg = config.adsac
+        self.device = device
         self.config, self.expert, self.spec = config, expert, spec
         act_dim, tau = spec.act_dim, config.aux_delay
         tau_dim = obs_dim + tau * act_dim
@@ -72,6 +81,8 @@ class IDRLAgent:
         self._expert_absorbing = (
             int(data.terminations[ends].sum()) if cfg.absorbing else 0
         )  # one row per ending
+        self.adsac.to(device)
+        self.disc.to(device)
         self.replay = SequenceReplay(cfg.buffer_size, spec.obs_dim, tau_dim, act_dim)
         self.line = DelayLine(tau)  # x^tau from the true states the simulator reports
         self._pre = np.zeros((tau, act_dim), np.float32)
@@ -85,10 +96,10 @@ class IDRLAgent:
     def _expert_batch(self, batch_size: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Expert (x, a, absorbing flag); absorbing rows in proportion to the terminated episodes."""
         batch = self.expert.sample(batch_size)
-        x, action, flag = batch.x, batch.action, torch.zeros(batch_size)
+        x, action, flag = batch.x, batch.action, torch.zeros(batch_size, device=self.device)
         if self._expert_absorbing:
             share = self._expert_absorbing / (self.expert.num_transitions + self._expert_absorbing)
-            rows = torch.from_numpy(self.expert.rng.random(batch_size) < share)
+            rows = torch.from_numpy(self.expert.rng.random(batch_size) < share).to(self.device)
             x, action = x.masked_fill(rows[:, None], 0.0), action.masked_fill(rows[:, None], 0.0)
             flag = rows.float()
         return x, action, flag
@@ -100,7 +111,8 @@ class IDRLAgent:
         if step < self.config.adsac.learning_starts:
             return rng.uniform(self.low, self.high).astype(np.float32)
         with torch.no_grad():
-            return self.adsac.actor.sample(torch.as_tensor(obs[None], dtype=torch.float32))[0][0].numpy()
+            x = torch.as_tensor(obs[None], dtype=torch.float32, device=self.device)
+            return self.adsac.actor.sample(x)[0][0].cpu().numpy()
 
     def observe(self, obs, action, reward, next_obs, terminated, truncated, info) -> None:
         x_tau = self.line.augmented()
@@ -119,7 +131,7 @@ class IDRLAgent:
         if step < cfg.learning_starts:
             return None
         x_e, a_e, flag_e = self._expert_batch(cfg.batch_size)
-        rows, _ = self.replay.windows(self.replay.sample_rows(cfg.batch_size, rng), 1)
+        rows, _ = self.replay.windows(self.replay.sample_rows(cfg.batch_size, rng), 1, self.device)
         x_p, a_p, flag_p = rows["x"][:, 0], rows["action"][:, 0], rows["absorbing"][:, 0]
         with torch.no_grad():
             lp_e, lp_p = self._log_pi(x_e, a_e), self._log_pi(x_p, a_p)
@@ -130,12 +142,14 @@ class IDRLAgent:
         def reward(x: torch.Tensor, a: torch.Tensor, absorbing: torch.Tensor) -> torch.Tensor:
             return self.disc.reward(self._disc_x(x, absorbing), a, self._log_pi(x, a))
 
-        batch, valid = self.replay.windows(self.replay.sample_rows(cfg.batch_size, rng), cfg.n_step)
+        batch, valid = self.replay.windows(
+            self.replay.sample_rows(cfg.batch_size, rng), cfg.n_step, self.device
+        )
         metrics.update(self.adsac.update(batch, valid, reward, step, rng))
         return metrics
 
     def policy(self) -> ActorPolicy:
-        return ActorPolicy(self.spec, copy.deepcopy(self.adsac.actor))
+        return ActorPolicy(self.spec, copy.deepcopy(self.adsac.actor).cpu())
 
     def state_dict(self) -> dict[str, object]:
         return {
@@ -156,6 +170,17 @@ class IDRLAgent:
         self.expert.rng.bit_generator.state = state["expert_rng"]
 
 
+def resolve_device(name: str) -> torch.device:
+    """`--device`: "auto" (CUDA if available, else CPU), "cpu" or "cuda"; `IdrlError` if unusable."""
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise IdrlError("--device cuda: no CUDA device is visible to torch; use --device cpu")
+    if name not in ("cpu", "cuda"):
+        raise IdrlError(f"--device must be auto, cpu or cuda, got {name!r}")
+    return torch.device(name)
+
+
 def train_idrl(config: IDRLConfig, run_dir: Path, resume: bool = False, progress: bool = True) -> dict:
     """Train (or resume) IDRL on `config.dataset` in `run_dir`; returns result.json's content."""
     data = load_dataset(config.dataset)
@@ -172,7 +197,8 @@ def train_idrl(config: IDRLConfig, run_dir: Path, resume: bool = False, progress
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
     episodes = choose_episodes(data.num_episodes, config.n_traj, seed=config.seed)
-    expert = AugmentedSampler(data, episodes=episodes, seed=config.seed)
+    device = resolve_device(config.device)
+    expert = AugmentedSampler(data, episodes=episodes, seed=config.seed, device=device)
     with make_env(meta.env_id, 0) as env:
         obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
         low, high = env.action_space.low, env.action_space.high
@@ -190,7 +216,7 @@ def train_idrl(config: IDRLConfig, run_dir: Path, resume: bool = False, progress
         high,
         meta.pre_actions.value,
     )
-    agent = IDRLAgent(config, expert, spec, obs_dim)
+    agent = IDRLAgent(config, expert, spec, obs_dim, device)
     random_return = evaluate(
         random_policy, meta.env_id, delay, config.eval_episodes, VALIDATION_SEED, meta.pre_actions
     ).mean
