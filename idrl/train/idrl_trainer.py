@@ -192,12 +192,12 @@ def train_idrl(config: IDRLConfig, run_dir: Path, resume: bool = False, progress
         )
     steps = config.steps or (TASKS[meta.env_id].train_steps if meta.env_id in TASKS else 1_000_000)
     config = IDRLConfig(**{**asdict(config), "steps": steps, "adsac": config.adsac, "disc": config.disc})
+    device = resolve_device(config.device)
     run_dir = Path(run_dir)
     prepare_run_dir(run_dir, {**asdict(config), "dataset_path": str(data.path)}, resume)
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
     episodes = choose_episodes(data.num_episodes, config.n_traj, seed=config.seed)
-    device = resolve_device(config.device)
     expert = AugmentedSampler(data, episodes=episodes, seed=config.seed, device=device)
     with make_env(meta.env_id, 0) as env:
         obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
