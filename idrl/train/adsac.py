@@ -165,8 +165,8 @@ class ADSAC(nn.Module):
             done = batch["terminated"][pick, last]
             a1, lp1 = self.aux_actor.sample(next_tau)
             a2, lp2 = self.actor.sample(next_x)
-            q1_t, _ = self.critic_target(next_critic_in, a1)
-            _, q2_t = self.critic_target(next_critic_in, a2)
+            q1_t = self.critic_target.q1(torch.cat([next_critic_in, a1], -1)).squeeze(-1)  # each head once
+            q2_t = self.critic_target.q2(torch.cat([next_critic_in, a2], -1)).squeeze(-1)
             soft = torch.min(q1_t - self.log_alpha_tau.exp() * lp1, q2_t - self.log_alpha.exp() * lp2)
             target = ret + (1 - done) * cfg.gamma**k * soft
         x_tau, action, x = batch["x_tau"][:, 0], batch["action"][:, 0], batch["x"][:, 0]
