@@ -29,6 +29,7 @@ from idrl.delay import parse_pre_actions
 from idrl.envs import make_env
 from idrl.errors import IdrlError
 from idrl.policy import ActorPolicy, save_policy
+from idrl.provenance import git_commit, hardware, software_versions
 from idrl.train.checkpoint import load_checkpoint, restore_rng, rng_state, save_checkpoint
 from idrl.train.evaluate import evaluate
 from idrl.train.logger import RunLogger
@@ -120,6 +121,7 @@ def run_loop(
     on_eval: Callable[[int, float], dict[str, float]] | None = None,
 ) -> dict[str, Any]:
     """Run `agent` for `loop.steps` environment steps in `run_dir`; return result.json's content."""
+    commit = git_commit()  # the code of this run's start (a resumed run records the resuming code)
     pre_actions = parse_pre_actions(loop.pre_actions)
     env = make_env(loop.env_id, loop.delay, observation=loop.observation, pre_actions=pre_actions.value)
     rng = np.random.default_rng(loop.seed)
@@ -197,6 +199,9 @@ def run_loop(
         "best_validation_return": best,
         "wall_s": wall + time.perf_counter() - started,
         "torch_threads": torch.get_num_threads(),
+        "git_commit": commit,
+        "hardware": hardware(),
+        "software": software_versions(),
     }
     (run_dir / "result.json").write_text(json.dumps(result, indent=2))
     return result
