@@ -40,3 +40,13 @@ def collect_both(
         root=dataset_root(),
     )
     return episodes, path
+
+
+def assert_same_policy(a: Path, b: Path) -> None:
+    """Two exported policies hold bit-identical weights (a resumed run against a straight one)."""
+    import torch
+
+    from idrl.policy import load_policy
+
+    wa, wb = load_policy(a).actor.state_dict(), load_policy(b).actor.state_dict()
+    assert wa.keys() == wb.keys() and all(torch.equal(wa[k], wb[k]) for k in wa)

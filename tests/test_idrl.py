@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 from conftest import PENDULUM
-from helpers import collect_both
+from helpers import assert_same_policy, collect_both
 
 from idrl.data.loader import load_dataset
 from idrl.data.samplers import AugmentedSampler
@@ -111,9 +111,7 @@ def test_resume_repeats_the_run_exactly(pendulum_dataset: str, tmp_path: Path) -
     train_idrl(tiny(pendulum_dataset, 600), tmp_path / "straight", progress=False)
     train_idrl(tiny(pendulum_dataset, 300), tmp_path / "resumed", progress=False)
     train_idrl(tiny(pendulum_dataset, 600), tmp_path / "resumed", resume=True, progress=False)
-    a = load_policy(tmp_path / "straight" / "policy").actor.state_dict()
-    b = load_policy(tmp_path / "resumed" / "policy").actor.state_dict()
-    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert_same_policy(tmp_path / "straight" / "policy", tmp_path / "resumed" / "policy")
 
 
 def test_aux_delay_supported_and_bounded(pendulum_dataset: str, tmp_path: Path) -> None:

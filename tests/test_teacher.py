@@ -7,11 +7,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
+from helpers import assert_same_policy
 
 from idrl.errors import IdrlError
 from idrl.experts.teacher import TeacherConfig, train_teacher
-from idrl.policy import load_policy
 from idrl.train.replay import ReplayBuffer
 from idrl.train.sac import SACConfig
 
@@ -42,9 +41,7 @@ def test_resume_repeats_the_run_exactly(tmp_path: Path, monkeypatch: pytest.Monk
     straight = train_teacher(tiny(600), tmp_path / "straight", progress=False)
     train_teacher(tiny(300), tmp_path / "resumed", progress=False)
     resumed = train_teacher(tiny(600), tmp_path / "resumed", resume=True, progress=False)
-    a = load_policy(tmp_path / "straight" / "policy").actor.state_dict()
-    b = load_policy(tmp_path / "resumed" / "policy").actor.state_dict()
-    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert_same_policy(tmp_path / "straight" / "policy", tmp_path / "resumed" / "policy")
     assert straight["final_validation_return"] == resumed["final_validation_return"]
     rows = [json.loads(line) for line in (tmp_path / "resumed" / "metrics.jsonl").read_text().splitlines()]
     steps = [r["step"] for r in rows if "train/episode_return" in r]

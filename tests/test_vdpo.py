@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from helpers import assert_same_policy
 
 from idrl.data.collect import CollectConfig, collect
 from idrl.data.loader import load_dataset
@@ -63,9 +64,7 @@ def test_resume_repeats_the_run_exactly(teacher: Path, tmp_path: Path) -> None:
     train_vdpo(tiny(teacher, 800), tmp_path / "straight", progress=False)
     train_vdpo(tiny(teacher, 400), tmp_path / "resumed", progress=False)
     train_vdpo(tiny(teacher, 800), tmp_path / "resumed", resume=True, progress=False)
-    a = load_policy(tmp_path / "straight" / "policy").actor.state_dict()
-    b = load_policy(tmp_path / "resumed" / "policy").actor.state_dict()
-    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert_same_policy(tmp_path / "straight" / "policy", tmp_path / "resumed" / "policy")
 
 
 def test_refuses_a_teacher_for_another_task(teacher: Path, tmp_path: Path) -> None:

@@ -17,23 +17,14 @@ import torch.nn.functional as F
 from torch import nn
 
 from idrl.nets import SquashedGaussianActor, TwinQ
+from idrl.train.sac import SACConfig
 
 
 @dataclass(frozen=True)
-class ADSACConfig:
-    """AD-SAC hyper-parameters (the AD-RL reference code's defaults)."""
+class ADSACConfig(SACConfig):
+    """AD-SAC hyper-parameters: the SAC core's (the AD-RL reference code's defaults), n-step 3."""
 
-    hidden: tuple[int, ...] = (256, 256)
-    actor_lr: float = 3e-4
-    critic_lr: float = 1e-3
-    alpha_lr: float = 1e-3
-    batch_size: int = 256
-    tau: float = 0.005
-    gamma: float = 0.99
     n_step: int = 3
-    learning_starts: int = 5_000
-    policy_frequency: int = 2
-    buffer_size: int = 1_000_000
     absorbing: bool = True  # DAC's absorbing states: indicator input to critics, bootstrap through ends
 
 
@@ -113,7 +104,7 @@ class ADSAC(nn.Module):
         self.critic_target.requires_grad_(False)
         self.log_alpha = nn.Parameter(torch.zeros(()))  # alpha_D
         self.log_alpha_tau = nn.Parameter(torch.zeros(()))
-        self.target_entropy = -float(act_dim)
+        self.target_entropy = -float(act_dim) if config.target_entropy is None else config.target_entropy
         self.opts = {
             "actor": torch.optim.Adam(self.actor.parameters(), lr=config.actor_lr, fused=True),
             "aux_actor": torch.optim.Adam(self.aux_actor.parameters(), lr=config.actor_lr, fused=True),
