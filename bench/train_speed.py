@@ -103,16 +103,18 @@ def main() -> None:
         path = collect(
             CollectConfig(env_id="Hopper-v4", delay=5, n_episodes=20, policy="random"), progress=False
         )
-        cfg = IDRLConfig(dataset=str(path), steps=total, eval_every=total, eval_episodes=1, threads=args.threads,
-                         adsac=ADSACConfig(learning_starts=args.warmup))  # fmt: skip
-        start = time.perf_counter()
-        train_idrl(cfg, tmp_path / "idrl", progress=False)
-        runs.append({
-            "program": "idrl train (IDRL: discriminator + AD-SAC, float32)",
-            "steps_per_s": learning_rate(tmp_path / "idrl" / "metrics.jsonl", args.warmup),
-            "wall_s_incl_warmup": time.perf_counter() - start,
-        })  # fmt: skip
-        print(runs[-1], flush=True)
+        for bf16 in (False, True):
+            cfg = IDRLConfig(dataset=str(path), steps=total, eval_every=total, eval_episodes=1, threads=args.threads,
+                             bf16=bf16, adsac=ADSACConfig(learning_starts=args.warmup))  # fmt: skip
+            start = time.perf_counter()
+            folder = tmp_path / f"idrl-bf16-{bf16}"
+            train_idrl(cfg, folder, progress=False)
+            runs.append({
+                "program": f"idrl train (IDRL: discriminator + AD-SAC, {'bfloat16 autocast' if bf16 else 'float32'})",
+                "steps_per_s": learning_rate(folder / "metrics.jsonl", args.warmup),
+                "wall_s_incl_warmup": time.perf_counter() - start,
+            })  # fmt: skip
+            print(runs[-1], flush=True)
     result = {
         "benchmark": "train-speed",
         "command": "python bench/train_speed.py " + " ".join(sys.argv[1:]),

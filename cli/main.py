@@ -73,6 +73,7 @@ def collect(quiet: bool, **options: object) -> None:
     "--aux-delay", type=int, default=0, show_default=True, help="tau of AD-SAC (0: the true state)."
 )
 @click.option("--device", default="auto", show_default=True, help="auto (CUDA if available), cpu or cuda.")
+@click.option("--bf16", is_flag=True, help="bfloat16 autocast of the updates (parameters stay float32).")
 @click.option("--eval-every", type=int, default=5_000, show_default=True)
 @click.option("--threads", type=int, default=1, show_default=True, help="Torch threads (1 is fastest here).")
 @click.option(

@@ -132,3 +132,12 @@ def test_device_choice_is_checked(pendulum_dataset: str, tmp_path: Path) -> None
             train_idrl(tiny(pendulum_dataset, 100, device="cuda"), tmp_path / "cuda", progress=False)
     with pytest.raises(IdrlError, match="--device must be"):
         train_idrl(tiny(pendulum_dataset, 100, device="tpu"), tmp_path / "tpu", progress=False)
+
+
+def test_bf16_autocast_runs_and_stays_finite(pendulum_dataset: str, tmp_path: Path) -> None:
+    result = train_idrl(tiny(pendulum_dataset, 300, bf16=True), tmp_path / "bf16", progress=False)
+    assert np.isfinite(result["final_validation_return"])
+    rows = (tmp_path / "bf16" / "metrics.jsonl").read_text()
+    assert "NaN" not in rows and "Infinity" not in rows
+    weights = load_policy(tmp_path / "bf16" / "policy").actor.state_dict()
+    assert all(w.dtype == torch.float32 and torch.isfinite(w).all() for w in weights.values())

@@ -49,6 +49,7 @@ class IDRLConfig:
     checkpoint_every: int = 20_000
     threads: int = 1
     device: str = "auto"  # "auto": CUDA when available, else the CPU
+    bf16: bool = False  # bfloat16 autocast of the updates (AMX on this CPU); parameters stay float32
     adsac: ADSACConfig = field(default_factory=ADSACConfig)
     disc: DiscriminatorConfig = field(default_factory=DiscriminatorConfig)
 
@@ -130,6 +131,11 @@ class IDRLAgent:
         cfg = self.config.adsac
         if step < cfg.learning_starts:
             return None
+        with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.config.bf16):
+            return self._update(step, rng)
+
+    def _update(self, step: int, rng: np.random.Generator) -> dict[str, float]:
+        cfg = self.config.adsac
         x_e, a_e, flag_e = self._expert_batch(cfg.batch_size)
         rows, _ = self.replay.windows(self.replay.sample_rows(cfg.batch_size, rng), 1, self.device)
         x_p, a_p, flag_p = rows["x"][:, 0], rows["action"][:, 0], rows["absorbing"][:, 0]
