@@ -101,6 +101,11 @@ class SACAgent:
 def train_teacher(config: TeacherConfig, run_dir: Path, resume: bool = False, progress: bool = True) -> dict:
     """Train (or resume) a teacher in `run_dir`; returns the result written to result.json."""
     run_dir = Path(run_dir)
+    loop = LoopConfig(
+        env_id=config.env_id, delay=0, observation="delayed", pre_actions="zeros", steps=config.total_steps,
+        seed=config.seed, eval_every=config.eval_every, eval_episodes=config.eval_episodes,
+        checkpoint_every=config.checkpoint_every,
+    )  # fmt: skip
     prepare_run_dir(run_dir, asdict(config), resume)
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
@@ -114,9 +119,4 @@ def train_teacher(config: TeacherConfig, run_dir: Path, resume: bool = False, pr
         ReplayBuffer(cfg.buffer_size, obs_dim, act_dim, cfg.n_step, cfg.gamma),
         spec,
     )
-    loop = LoopConfig(
-        env_id=config.env_id, delay=0, observation="delayed", pre_actions="zeros", steps=config.total_steps,
-        seed=config.seed, eval_every=config.eval_every, eval_episodes=config.eval_episodes,
-        checkpoint_every=config.checkpoint_every,
-    )  # fmt: skip
     return run_loop(agent, loop, run_dir, resume, progress, desc=f"teacher {config.env_id}")

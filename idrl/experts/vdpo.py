@@ -146,6 +146,11 @@ def train_vdpo(config: VDPOConfig, run_dir: Path, resume: bool = False, progress
     if teacher.spec.env_id != config.env_id or teacher.spec.delay != 0:
         raise IdrlError(f"{config.teacher} is not a delay-free teacher for {config.env_id}")
     run_dir = Path(run_dir)
+    loop = LoopConfig(
+        env_id=config.env_id, delay=config.delay, observation="augmented", pre_actions="zeros", steps=config.steps,
+        seed=config.seed, eval_every=config.eval_every, eval_episodes=config.eval_episodes,
+        checkpoint_every=config.checkpoint_every, log_every=config.update_every,
+    )  # fmt: skip
     prepare_run_dir(run_dir, asdict(config), resume)
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
@@ -157,9 +162,4 @@ def train_vdpo(config: VDPOConfig, run_dir: Path, resume: bool = False, progress
         "vdpo", config.env_id, config.delay, "augmented", space.shape[0], act_dim, config.hidden, low, high
     )
     agent = VDPOAgent(config, teacher, spec, obs_dim)
-    loop = LoopConfig(
-        env_id=config.env_id, delay=config.delay, observation="augmented", pre_actions="zeros", steps=config.steps,
-        seed=config.seed, eval_every=config.eval_every, eval_episodes=config.eval_episodes,
-        checkpoint_every=config.checkpoint_every, log_every=config.update_every,
-    )  # fmt: skip
     return run_loop(agent, loop, run_dir, resume, progress, desc=f"vdpo {config.env_id} D={config.delay}")

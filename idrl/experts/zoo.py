@@ -75,6 +75,9 @@ def evaluate_policy(
 def ship(run_dir: Path, teacher_dir: Path, zoo: Path | None = None, which: str = "best") -> ZooEntry:
     """Evaluate a finished VDPO run's policy on the report seeds and copy it, with its card, into the zoo."""
     run_dir, teacher_dir = Path(run_dir), Path(teacher_dir)
+    for folder in (run_dir, teacher_dir):
+        if not (folder / "result.json").exists() or not (folder / "config.json").exists():
+            raise IdrlError(f"{folder} holds no finished run (no result.json): finish it with --resume first")
     policy = load_policy(run_dir / which)
     teacher = load_policy(teacher_dir / "best")
     run_config = json.loads((run_dir / "config.json").read_text())

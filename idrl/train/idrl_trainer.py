@@ -196,10 +196,16 @@ def train_idrl(config: IDRLConfig, run_dir: Path, resume: bool = False, progress
         raise IdrlError(
             f"--aux-delay must lie in 0..{max(delay - 1, 0)} for a dataset with delay {delay}, got {config.aux_delay}"
         )
-    steps = config.steps or (TASKS[meta.env_id].train_steps if meta.env_id in TASKS else 1_000_000)
+    default_steps = TASKS[meta.env_id].train_steps if meta.env_id in TASKS else 1_000_000
+    steps = default_steps if config.steps is None else config.steps
     config = IDRLConfig(**{**asdict(config), "steps": steps, "adsac": config.adsac, "disc": config.disc})
     device = resolve_device(config.device)
     run_dir = Path(run_dir)
+    loop = LoopConfig(
+        env_id=meta.env_id, delay=delay, observation="augmented", pre_actions=meta.pre_actions.value, steps=steps,
+        seed=config.seed, eval_every=config.eval_every, eval_episodes=config.eval_episodes,
+        checkpoint_every=config.checkpoint_every,
+    )  # fmt: skip
     prepare_run_dir(run_dir, {**asdict(config), "dataset_path": str(data.path)}, resume)
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
@@ -231,11 +237,6 @@ def train_idrl(config: IDRLConfig, run_dir: Path, resume: bool = False, progress
     def normalised(step: int, value: float) -> dict[str, float]:
         return {"eval/normalised_score": (value - random_return) / (expert_return - random_return)}
 
-    loop = LoopConfig(
-        env_id=meta.env_id, delay=delay, observation="augmented", pre_actions=meta.pre_actions.value, steps=steps,
-        seed=config.seed, eval_every=config.eval_every, eval_episodes=config.eval_episodes,
-        checkpoint_every=config.checkpoint_every,
-    )  # fmt: skip
     result = run_loop(
         agent, loop, run_dir, resume, progress, desc=f"idrl {meta.env_id} D={delay}", on_eval=normalised
     )

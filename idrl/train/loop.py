@@ -90,6 +90,13 @@ class LoopConfig:
     checkpoint_every: int
     log_every: int = 1000
 
+    def __post_init__(self) -> None:
+        for name in ("steps", "eval_every", "eval_episodes", "checkpoint_every", "log_every"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 1:
+                flag = "--" + name.replace("_", "-")
+                raise IdrlError(f"{flag} must be a positive integer, got {value!r}")
+
 
 def prepare_run_dir(run_dir: Path, config_json: dict[str, Any], resume: bool) -> None:
     """Refuse to clobber a run or to resume a different one; write config.json."""

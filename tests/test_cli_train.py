@@ -1,0 +1,60 @@
+"""Bad input to the training commands: one line, exit code 2, no run folder left behind."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from helpers import collect_both
+from idrl_cli.main import main
+from test_collect import refused
+
+
+@pytest.fixture
+def dataset() -> str:
+    _, path = collect_both("InvertedPendulum-v4", 2, 3, dataset_id="test/cli-train-v0")
+    return str(path)
+
+
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        (["--steps", "0"], "--steps must be a positive integer"),
+        (["--eval-every", "0"], "--eval-every must be a positive integer"),
+        (["--n-traj", "0"], "--n-traj must be between 1 and 3"),
+        (["--aux-delay", "5"], "--aux-delay must lie in"),
+        (["--device", "tpu"], "--device must be"),
+        (["--resume"], "nothing to resume"),
+    ],
+)
+def test_bad_train_input(capsys, dataset: str, tmp_path: Path, args: list[str], match: str) -> None:
+    out = tmp_path / "run"
+    refused(capsys, "train", "--dataset", dataset, "--out", str(out), "--quiet", *args, match=match)
+    assert not (out / "checkpoint.pt").exists() and not (out / "result.json").exists()
+
+
+def test_missing_inputs(capsys, tmp_path: Path) -> None:
+    refused(capsys, "train", "--dataset", "idrl/never-made-v0", match="no dataset idrl/never-made-v0")
+    refused(capsys, "eval", "--policy", str(tmp_path / "nothing"), match="no policy at")
+    refused(capsys, "expert", "train", "--delay", "-2", match="non-negative integer")
+    (tmp_path / "run").mkdir()
+    refused(
+        capsys,
+        "expert",
+        "ship",
+        str(tmp_path / "run"),
+        "--teacher",
+        str(tmp_path / "run"),
+        match="no finished run",
+    )
+    refused(capsys, "datasets", "make", "idrl/not-standard-v0", match="not a standard dataset")
+
+
+def test_train_then_eval(capsys, dataset: str, tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    code = main(
+        ["train", "--dataset", dataset, "--out", str(out), "--steps", "300", "--eval-every", "300", "--quiet"]
+    )
+    assert code == 0 and (out / "policy" / "policy.json").exists() and (out / "config.json").exists()
+    code = main(["eval", "--policy", str(out / "policy"), "--episodes", "2"])
+    assert code == 0 and "idrl InvertedPendulum-v4 D=2: return" in capsys.readouterr().out
