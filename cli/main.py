@@ -61,9 +61,12 @@ def collect(quiet: bool, **options: object) -> None:
 
 @cli.command()
 @click.option("--dataset", required=True, help="A dataset id or path.")
-@click.option("--algo", type=click.Choice(["idrl"]), default="idrl", show_default=True)
+@click.option("--algo", type=click.Choice(["idrl", "bc", "bc-aug"]), default="idrl", show_default=True)
 @click.option(
-    "--steps", type=int, default=None, help="Environment steps [default: 100k InvertedPendulum, 1M others]."
+    "--steps",
+    type=int,
+    default=None,
+    help="Environment steps (bc: updates) [default: 100k InvertedPendulum, 1M others].",
 )
 @click.option(
     "--n-traj", type=int, default=None, help="Use K demonstrations, chosen reproducibly [default: all]."
@@ -86,16 +89,24 @@ def collect(quiet: bool, **options: object) -> None:
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def train(algo: str, out: str | None, resume: bool, quiet: bool, **options: object) -> None:
     """Recover the expert's behaviour from a delayed-demonstration dataset."""
-    from idrl.train.idrl_trainer import IDRLConfig, train_idrl
-
-    config = IDRLConfig(**options)
-    name = str(config.dataset).rstrip("/").replace("/", "_")
-    run_dir = Path(out) if out else Path("runs") / algo / name / f"n{config.n_traj or 'all'}-s{config.seed}"
-    result = train_idrl(config, run_dir, resume=resume, progress=not quiet)
-    click.echo(
-        f"{algo}: validation return {result['final_validation_return']:.1f} "
-        f"(normalised {result['final_normalised_score']:.3f}) -> {run_dir}"
+    name = str(options["dataset"]).rstrip("/").replace("/", "_")
+    run_dir = (
+        Path(out) if out else Path("runs") / algo / name / f"n{options['n_traj'] or 'all'}-s{options['seed']}"
     )
+    if algo in ("bc", "bc-aug"):
+        from idrl.train.bc import BCConfig, train_bc
+
+        steps = options["steps"]
+        config = BCConfig(
+            dataset=options["dataset"], augmented=algo == "bc-aug", n_traj=options["n_traj"], seed=options["seed"],
+            threads=options["threads"], **({} if steps is None else {"max_updates": steps}),
+        )  # fmt: skip
+        result = train_bc(config, run_dir, resume=resume, progress=not quiet)
+    else:
+        from idrl.train.idrl_trainer import IDRLConfig, train_idrl
+
+        result = train_idrl(IDRLConfig(**options), run_dir, resume=resume, progress=not quiet)
+    click.echo(f"{algo}: validation return {result['final_validation_return']:.1f} -> {run_dir}")
 
 
 @cli.command("eval")

@@ -11,7 +11,7 @@ from conftest import PENDULUM
 from helpers import assert_same_policy, collect_both
 
 from idrl.data.loader import load_dataset
-from idrl.data.samplers import AugmentedSampler
+from idrl.data.samplers import AugmentedSampler, DelayedSampler
 from idrl.errors import IdrlError
 from idrl.policy import load_policy
 from idrl.train.adsac import ADSACConfig, SequenceReplay
@@ -141,3 +141,26 @@ def test_bf16_autocast_runs_and_stays_finite(pendulum_dataset: str, tmp_path: Pa
     assert "NaN" not in rows and "Infinity" not in rows
     weights = load_policy(tmp_path / "bf16" / "policy").actor.state_dict()
     assert all(w.dtype == torch.float32 and torch.isfinite(w).all() for w in weights.values())
+
+
+@pytest.mark.parametrize("augmented", [False, True])
+def test_bc_matches_the_expert_far_better_than_chance(augmented: bool, tmp_path: Path) -> None:
+    """On the shipped expert's InvertedPendulum-v4 D=5 data, BC's actions approach the expert's."""
+    from idrl.data.collect import CollectConfig, collect
+    from idrl.train.bc import BCConfig, train_bc
+
+    path = collect(CollectConfig(n_episodes=4, num_envs=4), progress=False)
+    cfg = BCConfig(dataset=str(path), augmented=augmented, max_updates=1500, check_every=250, eval_episodes=1)
+    result = train_bc(cfg, tmp_path / "bc", progress=False)
+    data = load_dataset(path)
+    policy = load_policy(tmp_path / "bc" / "policy")
+    batch = (AugmentedSampler(data) if augmented else DelayedSampler(data)).transitions(
+        np.arange(data.num_steps)
+    )
+    x = batch.x if augmented else batch.obs
+    err = np.mean((policy.act(x.numpy()) - batch.action.numpy()) ** 2)
+    chance = np.mean(
+        (np.random.default_rng(0).uniform(-3, 3, batch.action.shape) - batch.action.numpy()) ** 2
+    )
+    assert err < chance / 5 and result["validation_episodes"] == 1
+    assert policy.spec.name == ("bc-aug" if augmented else "bc")
