@@ -21,6 +21,9 @@ class DiscriminatorConfig:
     entropy_weight: float = 1e-3
     form: str = "airl"  # "airl": D = exp(R) / (exp(R) + pi(a|x)) (the paper's); "logit": D = sigmoid(R)
     delta: float = 1e-8  # the paper's marginal constant in the reward; not given there: our choice
+    # AIRL form off-policy: log pi of old replay actions under today's policy can reach -1e3 and blow
+    # the logits up (seen on InvertedPendulum). Clamped to +-log_pi_clamp: our stabilisation.
+    log_pi_clamp: float = 10.0
 
 
 class Discriminator(nn.Module):
@@ -35,7 +38,10 @@ class Discriminator(nn.Module):
     def logit(self, x: torch.Tensor, action: torch.Tensor, log_pi: torch.Tensor | None) -> torch.Tensor:
         """log D - log(1 - D): R(x, a) - log pi(a|x) in the AIRL form, R(x, a) in the logit form."""
         r = self.net(torch.cat([x, action], dim=-1)).squeeze(-1)
-        return r - log_pi if self.config.form == "airl" else r
+        if self.config.form != "airl":
+            return r
+        bound = self.config.log_pi_clamp
+        return r - log_pi.clamp(-bound, bound)
 
     def update(
         self,
