@@ -127,6 +127,34 @@ def eval_policy(policy_path: str, episodes: int) -> None:
 
 
 @cli.group()
+def results() -> None:
+    """File finished runs as result files."""
+
+
+@results.command("add")
+@click.argument("run_dir", type=click.Path(exists=True, file_okay=False))
+@click.option(
+    "--results", "results_dir", type=click.Path(file_okay=False), default="results", show_default=True
+)
+def results_add(run_dir: str, results_dir: str) -> None:
+    """Evaluate a finished run on the report seeds and file it under RESULTS/runs/."""
+    from idrl.experiments.report import archive
+
+    click.echo(f"filed {archive(Path(run_dir), Path(results_dir))}")
+
+
+@cli.command()
+@click.argument("results_dir", type=click.Path(exists=True, file_okay=False), default="results")
+@click.option("--out", type=click.Path(dir_okay=False), default="docs/results.md", show_default=True)
+def report(results_dir: str, out: str) -> None:
+    """Write the results table (docs/results.md) from the result files alone."""
+    from idrl.experiments.report import render
+
+    Path(out).write_text(render(Path(results_dir)))
+    click.echo(f"wrote {out}")
+
+
+@cli.group()
 def expert() -> None:
     """Train delayed experts: the delay-free SAC teacher, then VDPO per delay."""
 

@@ -164,3 +164,13 @@ def test_bc_matches_the_expert_far_better_than_chance(augmented: bool, tmp_path:
     )
     assert err < chance / 5 and result["validation_episodes"] == 1
     assert policy.spec.name == ("bc-aug" if augmented else "bc")
+
+
+def test_results_are_filed_and_reported(pendulum_dataset: str, tmp_path: Path) -> None:
+    from idrl.experiments.report import archive, render
+
+    train_idrl(tiny(pendulum_dataset, 200), tmp_path / "runs" / "ds" / "n3-s0", progress=False)
+    folder = archive(tmp_path / "runs" / "ds" / "n3-s0", tmp_path / "results")
+    assert (folder / "eval.json").exists() and (folder / "policy" / "model.safetensors").exists()
+    table = render(tmp_path / "results")
+    assert "| idrl | Pendulum-v1 | 3 | 3 | 1 |" in table

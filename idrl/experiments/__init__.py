@@ -1,0 +1,1 @@
+"""Experiments: archiving finished runs as result files, and reporting them beside the paper."""

@@ -1,0 +1,98 @@
+"""Result files and the results table.
+
+`archive(run_dir, results_dir)` evaluates a finished run's final policy on the report seeds (never
+used for any choice during training) and copies what is needed to repeat and judge the run
+(config.json, result.json, metrics.jsonl, the policy) into ``results/runs/...``, with the evaluation
+in ``eval.json``. `render(results_dir)` builds docs/results.md from those files alone.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from idrl.errors import IdrlError
+from idrl.experts.zoo import REPORT_EPISODES, evaluate_policy
+from idrl.fileutil import atomic_dir
+from idrl.policy import load_policy
+from idrl.provenance import git_commit, hardware
+
+# The paper's IDRL returns (Table 1, 1,000 demonstrations), keyed by task and delay; cited, not measured.
+PAPER_IDRL: dict[tuple[str, int], float] = {
+    ("InvertedPendulum-v4", 5): 1000.00,
+    ("InvertedPendulum-v4", 10): 867.87,
+    ("Hopper-v4", 5): 3569.99,
+    ("Hopper-v4", 10): 3321.84,
+    ("Hopper-v4", 25): 1814.18,
+    ("HalfCheetah-v4", 5): 4561.01,
+    ("HalfCheetah-v4", 10): 5061.02,
+    ("HalfCheetah-v4", 25): 3256.81,
+    ("Walker2d-v4", 5): 4424.19,
+    ("Walker2d-v4", 10): 4283.64,
+    ("Walker2d-v4", 25): 1437.88,
+    ("Ant-v4", 5): 5764.42,
+    ("Ant-v4", 10): 3949.62,
+    ("Ant-v4", 25): 3024.53,
+}
+FILES = ("config.json", "result.json", "metrics.jsonl")
+
+
+def archive(run_dir: Path, results_dir: Path) -> Path:
+    """Evaluate a finished run on the report seeds and file it under results_dir; return the folder."""
+    run_dir = Path(run_dir)
+    if not (run_dir / "result.json").exists():
+        raise IdrlError(f"{run_dir} holds no finished run (no result.json): finish it with --resume first")
+    result = json.loads((run_dir / "result.json").read_text())
+    policy = load_policy(run_dir / "policy")
+    algo = result.get("algo", policy.spec.name)
+    target = Path(results_dir) / "runs" / algo / run_dir.parent.name / run_dir.name
+    evaluation = {**evaluate_policy(policy), "git_commit": git_commit(), "hardware": hardware()}
+    with atomic_dir(target, replace=True) as tmp:
+        for name in FILES:
+            shutil.copy2(run_dir / name, tmp / name)
+        shutil.copytree(run_dir / "policy", tmp / "policy")
+        (tmp / "eval.json").write_text(json.dumps(evaluation, indent=2) + "\n")
+    return target
+
+
+def render(results_dir: Path) -> str:
+    """docs/results.md: one row per (algorithm, task, delay, demonstrations), mean and std over seeds."""
+    groups: dict[tuple, list[dict]] = defaultdict(list)
+    for eval_file in sorted(Path(results_dir).glob("runs/*/*/*/eval.json")):
+        folder = eval_file.parent
+        result = json.loads((folder / "result.json").read_text())
+        evaluation = json.loads(eval_file.read_text())
+        algo = folder.parent.parent.name
+        key = (algo, result["env_id"], result["delay"], result.get("n_traj"))
+        groups[key].append({"folder": folder, "result": result, "eval": evaluation})
+    lines = [
+        "# Results",
+        "",
+        "Rendered by `idrl report` from the files under `results/runs/` alone. Each run's final policy was",
+        f"evaluated by `idrl results add` on the report seeds ({REPORT_EPISODES} deterministic episodes in the",
+        "delayed environment; training validated on other seeds). Commands, configs, commits and hardware",
+        "are in each run's folder. The paper's column is its Table 1 (1,000 demonstrations), cited.",
+        "",
+        "| algorithm | task | delay | demos | seeds | final return (mean +- std over seeds) | expert | paper IDRL |",
+        "|---|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for (algo, env_id, delay, n_traj), runs in sorted(groups.items(), key=lambda kv: tuple(map(str, kv[0]))):
+        returns = np.array([r["eval"]["return_mean"] for r in runs])
+        expert = runs[0]["result"].get("expert_return")
+        paper = PAPER_IDRL.get((env_id, delay))
+        lines.append(
+            f"| {algo} | {env_id} | {delay} | {n_traj} | {len(runs)} | {returns.mean():.2f} +- {returns.std():.2f} | "
+            f"{'-' if expert is None else f'{expert:.2f}'} | {'-' if paper is None else f'{paper:.2f}'} |"
+        )
+    lines += ["", "Runs:", ""]
+    for runs in groups.values():
+        for r in runs:
+            lines.append(
+                f"- `{r['folder'].as_posix()}`: seed {r['result']['seed']}, {r['eval']['return_mean']:.2f} +- "
+                f"{r['eval']['return_std']:.2f}, commit `{(r['result'].get('git_commit') or '-')[:10]}`"
+            )
+    return "\n".join(lines) + "\n"
