@@ -143,6 +143,23 @@ def results_add(run_dir: str, results_dir: str) -> None:
     click.echo(f"filed {archive(Path(run_dir), Path(results_dir))}")
 
 
+@results.command("reference")
+@click.option("--env", "env_id", default="InvertedPendulum-v4", show_default=True)
+@click.option("--delay", type=int, required=True)
+@click.option(
+    "--results", "results_dir", type=click.Path(file_okay=False), default="results", show_default=True
+)
+def results_reference(env_id: str, delay: int, results_dir: str) -> None:
+    """Uniform-random and zero-action returns of a delayed task, as a result file."""
+    from idrl.delay import check_delay
+    from idrl.envs import check_env_id
+    from idrl.experiments.report import reference_rows
+
+    check_env_id(env_id)
+    check_delay(delay)
+    click.echo(f"wrote {reference_rows(env_id, delay, Path(results_dir))}")
+
+
 @cli.command()
 @click.argument("results_dir", type=click.Path(exists=True, file_okay=False), default="results")
 @click.option("--out", type=click.Path(dir_okay=False), default="docs/results.md", show_default=True)

@@ -54,6 +54,20 @@ class RandomPolicy:
         return np.stack([rng.uniform(self.low, self.high) for rng in rngs]).astype(self.low.dtype)
 
 
+class ZeroPolicy:
+    """The constant zero action: the floor a learned policy must clear to have learned anything."""
+
+    name = "zero-action"
+    checkpoint_hash = None
+    observation = ObservationMode.DELAYED
+
+    def __init__(self, action_space: gym.spaces.Box) -> None:
+        self.shape, self.dtype = action_space.shape, action_space.dtype
+
+    def act(self, obs: np.ndarray, rngs: Sequence[np.random.Generator]) -> np.ndarray:
+        return np.zeros((len(obs), *self.shape), dtype=self.dtype)
+
+
 @dataclass(frozen=True)
 class PolicySpec:
     """What a saved policy is for and how to rebuild its network."""

@@ -172,5 +172,8 @@ def test_results_are_filed_and_reported(pendulum_dataset: str, tmp_path: Path) -
     train_idrl(tiny(pendulum_dataset, 200), tmp_path / "runs" / "ds" / "n3-s0", progress=False)
     folder = archive(tmp_path / "runs" / "ds" / "n3-s0", tmp_path / "results")
     assert (folder / "eval.json").exists() and (folder / "policy" / "model.safetensors").exists()
+    from idrl.experiments.report import reference_rows
+
+    reference_rows("InvertedPendulum-v4", 5, tmp_path / "results", episodes=3)
     table = render(tmp_path / "results")
-    assert "| idrl | Pendulum-v1 | 3 | 3 | 1 |" in table
+    assert "| idrl | Pendulum-v1 | 3 | 3 | 1 |" in table and "| InvertedPendulum-v4 | 5 |" in table

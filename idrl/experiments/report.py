@@ -59,6 +59,32 @@ def archive(run_dir: Path, results_dir: Path) -> Path:
     return target
 
 
+def reference_rows(env_id: str, delay: int, results_dir: Path, episodes: int = REPORT_EPISODES) -> Path:
+    """Uniform-random and zero-action returns in the delayed task, on the report seeds, as a file."""
+    from idrl.envs import make_env
+    from idrl.experts.zoo import REPORT_SEED
+    from idrl.policy import RandomPolicy, ZeroPolicy
+    from idrl.train.evaluate import evaluate
+
+    with make_env(env_id, delay) as env:
+        policies = (RandomPolicy(env.action_space), ZeroPolicy(env.action_space))
+    rows = {}
+    for policy in policies:
+        result = evaluate(policy, env_id, delay, episodes, REPORT_SEED)
+        rows[policy.name] = {"return_mean": result.mean, "return_std": result.std, "episodes": episodes}
+    path = Path(results_dir) / "reference" / f"{env_id.lower()}-d{delay}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    record = {
+        "env_id": env_id,
+        "delay": delay,
+        "seed_set": REPORT_SEED,
+        "rows": rows,
+        "git_commit": git_commit(),
+    }
+    path.write_text(json.dumps(record, indent=2) + "\n")
+    return path
+
+
 def render(results_dir: Path) -> str:
     """docs/results.md: one row per (algorithm, task, delay, demonstrations), mean and std over seeds."""
     groups: dict[tuple, list[dict]] = defaultdict(list)
@@ -88,6 +114,17 @@ def render(results_dir: Path) -> str:
             f"| {algo} | {env_id} | {delay} | {n_traj} | {len(runs)} | {returns.mean():.2f} +- {returns.std():.2f} | "
             f"{'-' if expert is None else f'{expert:.2f}'} | {'-' if paper is None else f'{paper:.2f}'} |"
         )
+    references = sorted(Path(results_dir).glob("reference/*.json"))
+    if references:
+        lines += ["", "Reference rows (same seeds): a policy at these levels has learned nothing.", ""]
+        lines += ["| task | delay | uniform random | zero action |", "|---|---:|---:|---:|"]
+        for ref in references:
+            r = json.loads(ref.read_text())
+            cells = [
+                f"{r['rows'][k]['return_mean']:.2f} +- {r['rows'][k]['return_std']:.2f}"
+                for k in ("random", "zero-action")
+            ]
+            lines.append(f"| {r['env_id']} | {r['delay']} | {cells[0]} | {cells[1]} |")
     lines += ["", "Runs:", ""]
     for runs in groups.values():
         for r in runs:
