@@ -16,28 +16,12 @@ from pathlib import Path
 import numpy as np
 
 from idrl.errors import IdrlError
+from idrl.experts.paper import IDRL_RETURNS
 from idrl.experts.zoo import REPORT_EPISODES, evaluate_policy
 from idrl.fileutil import atomic_dir
 from idrl.policy import load_policy
 from idrl.provenance import git_commit, hardware
 
-# The paper's IDRL returns (Table 1, 1,000 demonstrations), keyed by task and delay; cited, not measured.
-PAPER_IDRL: dict[tuple[str, int], float] = {
-    ("InvertedPendulum-v4", 5): 1000.00,
-    ("InvertedPendulum-v4", 10): 867.87,
-    ("Hopper-v4", 5): 3569.99,
-    ("Hopper-v4", 10): 3321.84,
-    ("Hopper-v4", 25): 1814.18,
-    ("HalfCheetah-v4", 5): 4561.01,
-    ("HalfCheetah-v4", 10): 5061.02,
-    ("HalfCheetah-v4", 25): 3256.81,
-    ("Walker2d-v4", 5): 4424.19,
-    ("Walker2d-v4", 10): 4283.64,
-    ("Walker2d-v4", 25): 1437.88,
-    ("Ant-v4", 5): 5764.42,
-    ("Ant-v4", 10): 3949.62,
-    ("Ant-v4", 25): 3024.53,
-}
 FILES = ("config.json", "result.json", "metrics.jsonl")
 
 
@@ -109,7 +93,7 @@ def render(results_dir: Path) -> str:
     for (algo, env_id, delay, n_traj), runs in sorted(groups.items(), key=lambda kv: tuple(map(str, kv[0]))):
         returns = np.array([r["eval"]["return_mean"] for r in runs])
         expert = runs[0]["result"].get("expert_return")
-        paper = PAPER_IDRL.get((env_id, delay))
+        paper = IDRL_RETURNS.get((env_id, delay))
         lines.append(
             f"| {algo} | {env_id} | {delay} | {n_traj} | {len(runs)} | {returns.mean():.2f} +- {returns.std():.2f} | "
             f"{'-' if expert is None else f'{expert:.2f}'} | {'-' if paper is None else f'{paper:.2f}'} |"

@@ -23,3 +23,21 @@ EXPERT_RETURNS: dict[tuple[str, int], float] = {
     ("Ant-v4", 10): 3618.59,
     ("Ant-v4", 25): 3432.42,
 }
+
+# IDRL's returns (Table 1, 1,000 demonstrations).
+IDRL_RETURNS: dict[tuple[str, int], float] = {
+    ("InvertedPendulum-v4", 5): 1000.00,
+    ("InvertedPendulum-v4", 10): 867.87,
+    ("Hopper-v4", 5): 3569.99,
+    ("Hopper-v4", 10): 3321.84,
+    ("Hopper-v4", 25): 1814.18,
+    ("HalfCheetah-v4", 5): 4561.01,
+    ("HalfCheetah-v4", 10): 5061.02,
+    ("HalfCheetah-v4", 25): 3256.81,
+    ("Walker2d-v4", 5): 4424.19,
+    ("Walker2d-v4", 10): 4283.64,
+    ("Walker2d-v4", 25): 1437.88,
+    ("Ant-v4", 5): 5764.42,
+    ("Ant-v4", 10): 3949.62,
+    ("Ant-v4", 25): 3024.53,
+}
