@@ -90,7 +90,9 @@ def render(results_dir: Path) -> str:
         "| algorithm | task | delay | demos | seeds | final return (mean +- std over seeds) | expert | paper IDRL |",
         "|---|---|---:|---:|---:|---:|---:|---:|",
     ]
-    for (algo, env_id, delay, n_traj), runs in sorted(groups.items(), key=lambda kv: tuple(map(str, kv[0]))):
+    for (algo, env_id, delay, n_traj), runs in sorted(
+        groups.items(), key=lambda kv: (*kv[0][:3], kv[0][3] or 0)
+    ):
         returns = np.array([r["eval"]["return_mean"] for r in runs])
         expert = runs[0]["result"].get("expert_return")
         paper = IDRL_RETURNS.get((env_id, delay))
@@ -98,12 +100,12 @@ def render(results_dir: Path) -> str:
             f"| {algo} | {env_id} | {delay} | {n_traj} | {len(runs)} | {returns.mean():.2f} +- {returns.std():.2f} | "
             f"{'-' if expert is None else f'{expert:.2f}'} | {'-' if paper is None else f'{paper:.2f}'} |"
         )
-    references = sorted(Path(results_dir).glob("reference/*.json"))
+    references = [json.loads(p.read_text()) for p in Path(results_dir).glob("reference/*.json")]
+    references.sort(key=lambda r: (r["env_id"], r["delay"]))
     if references:
         lines += ["", "Reference rows (same seeds): a policy at these levels has learned nothing.", ""]
         lines += ["| task | delay | uniform random | zero action |", "|---|---:|---:|---:|"]
-        for ref in references:
-            r = json.loads(ref.read_text())
+        for r in references:
             cells = [
                 f"{r['rows'][k]['return_mean']:.2f} +- {r['rows'][k]['return_std']:.2f}"
                 for k in ("random", "zero-action")
