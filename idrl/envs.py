@@ -65,7 +65,7 @@ def make_env(
 def env_factory(
     env_id: str, delay: int, observation: str = "delayed", pre_actions: str = "zeros"
 ) -> Callable[[], gym.Env]:
-    """A picklable-by-closure factory for vector environments."""
+    """A factory for vector environments (a closure: fine for SyncVectorEnv and forked AsyncVectorEnv)."""
     check_env_id(env_id)
     check_delay(delay)
 
