@@ -353,7 +353,10 @@ def main(argv: list[str] | None = None) -> int:
         click.echo(f"idrl: error: {err.format_message()} (see idrl --help)", err=True)
         return 2
     except (KeyboardInterrupt, click.Abort):
-        click.echo("idrl: interrupted; nothing was written", err=True)
+        click.echo(
+            "idrl: interrupted; nothing half-written was left (a training run resumes from its last checkpoint with --resume)",
+            err=True,
+        )
         return 130
     return 0
 

@@ -258,7 +258,7 @@ def test_interrupt_mid_write_leaves_nothing_and_keeps_the_old(capsys, minari_roo
     monkeypatch.setattr(writer, "CHUNK_EPISODES", 2)
     monkeypatch.setattr(rollout, "rollouts", interrupted)
     code, _, err = collect(capsys)
-    assert code == 130 and "nothing was written" in err
+    assert code == 130 and "nothing half-written was left" in err
     assert not (minari_root / DEFAULT_ID).exists()
     monkeypatch.setattr(rollout, "rollouts", real)
     collect(capsys)
