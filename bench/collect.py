@@ -13,8 +13,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import sys
 import tempfile
 import time
 import warnings
@@ -72,7 +70,7 @@ def main() -> None:
 
     from idrl.data.collect import CollectConfig, collect
     from idrl.data.loader import load_dataset
-    from idrl.provenance import git_commit, hardware, software_versions
+    from idrl.provenance import bench_record, git_commit
 
     torch.set_num_threads(1)
     runs = []
@@ -99,13 +97,7 @@ def main() -> None:
             })  # fmt: skip
             print(runs[-1], flush=True)
     result = {
-        "benchmark": "collect",
-        "command": "python bench/collect.py " + " ".join(sys.argv[1:]),
-        "git_commit": commit,
-        "hardware": hardware(),
-        "load_average_at_end": os.getloadavg(),
-        "software": software_versions(),
-        "torch_threads": 1,
+        **bench_record("collect", commit, 1),
         "seed": SEED,
         "env_id": ENV,
         "delay": DELAY,

@@ -150,7 +150,7 @@ def main() -> None:
         print(json.dumps(measure(args.measure, args.root, args.iters)))
         return
 
-    from idrl.provenance import git_commit, hardware, software_versions
+    from idrl.provenance import bench_record, git_commit
 
     commit = git_commit()  # the code that runs is the code of now
     with tempfile.TemporaryDirectory(prefix="idrl-bench-") as tmp:
@@ -176,12 +176,7 @@ def main() -> None:
     raw_mb = ((EPISODES * (STEPS + 1)) * OBS_DIM * 8 + EPISODES * STEPS * (ACT_DIM * 4 + 8 + 2)) / 2**20
     by = {r["method"]: r for r in runs}
     result = {
-        "benchmark": "loader",
-        "command": "python bench/loader.py " + " ".join(sys.argv[1:]),
-        "git_commit": commit,
-        "hardware": hardware(),
-        "software": software_versions(),
-        "torch_threads": 1,
+        **bench_record("loader", commit, 1),
         "seed": SEED,
         "dataset": {
             "episodes": EPISODES,

@@ -17,7 +17,6 @@ import argparse
 import json
 import os
 import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -73,7 +72,7 @@ def main() -> None:
 
     from idrl.data.collect import CollectConfig, collect
     from idrl.experts.teacher import TeacherConfig, train_teacher
-    from idrl.provenance import git_commit, hardware, software_versions
+    from idrl.provenance import bench_record, git_commit
     from idrl.train.adsac import ADSACConfig
     from idrl.train.idrl_trainer import IDRLConfig, train_idrl
     from idrl.train.sac import SACConfig
@@ -116,13 +115,7 @@ def main() -> None:
             })  # fmt: skip
             print(runs[-1], flush=True)
     result = {
-        "benchmark": "train-speed",
-        "command": "python bench/train_speed.py " + " ".join(sys.argv[1:]),
-        "git_commit": commit,
-        "hardware": hardware(),
-        "load_average_at_end": os.getloadavg(),
-        "software": software_versions(),
-        "torch_threads": args.threads,
+        **bench_record("train-speed", commit, args.threads),
         "warmup_steps": args.warmup,
         "learning_steps": args.steps,
         "runs": runs,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import platform
+import shlex
 import subprocess
 import sys
 from pathlib import Path
@@ -70,4 +71,17 @@ def hardware() -> dict[str, object]:
         "cores": os.cpu_count(),
         "memory_gib": round(memory, 1),
         "platform": platform.platform(),
+    }
+
+
+def bench_record(name: str, commit: str | None, torch_threads: int) -> dict[str, object]:
+    """The provenance a benchmark's result file starts with (take `commit` when the run starts)."""
+    return {
+        "benchmark": name,
+        "command": "python " + " ".join(shlex.quote(a) for a in sys.argv),
+        "git_commit": commit,
+        "hardware": hardware(),
+        "load_average_at_end": os.getloadavg(),
+        "software": software_versions(),
+        "torch_threads": torch_threads,
     }
