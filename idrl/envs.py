@@ -62,6 +62,12 @@ def make_env(
     return ObservationDelay(env, delay, observation=observation, pre_actions=pre_actions)
 
 
+def task_spaces(env_id: str) -> tuple[gym.spaces.Box, gym.spaces.Box]:
+    """The undelayed task's observation and action spaces (the env is built and closed at once)."""
+    with make_env(env_id, 0) as env:
+        return env.observation_space, env.action_space
+
+
 def env_factory(
     env_id: str, delay: int, observation: str = "delayed", pre_actions: str = "zeros"
 ) -> Callable[[], gym.Env]:

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from idrl.envs import DEFAULT_TASK, TASKS, make_env
+from idrl.envs import DEFAULT_TASK, TASKS, task_spaces
 from idrl.policy import ActorPolicy, PolicySpec
 from idrl.train.loop import LoopConfig, prepare_run_dir, run_loop
 from idrl.train.replay import ReplayBuffer
@@ -109,9 +109,9 @@ def train_teacher(config: TeacherConfig, run_dir: Path, resume: bool = False, pr
     prepare_run_dir(run_dir, asdict(config), resume)
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
-    with make_env(config.env_id, 0) as env:
-        low, high = env.action_space.low, env.action_space.high
-        obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+    observation_space, action_space = task_spaces(config.env_id)
+    low, high = action_space.low, action_space.high
+    obs_dim, act_dim = observation_space.shape[0], action_space.shape[0]
     cfg = config.sac
     spec = actor_spec("sac-teacher", config.env_id, 0, "delayed", obs_dim, act_dim, cfg.hidden, low, high)
     agent = SACAgent(

@@ -31,7 +31,7 @@ import torch
 from torch import nn
 
 from idrl.delay import augmented_space, check_delay
-from idrl.envs import make_env
+from idrl.envs import task_spaces
 from idrl.errors import IdrlError
 from idrl.experts.teacher import actor_spec
 from idrl.nets import SquashedGaussianActor
@@ -154,10 +154,10 @@ def train_vdpo(config: VDPOConfig, run_dir: Path, resume: bool = False, progress
     prepare_run_dir(run_dir, asdict(config), resume)
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
-    with make_env(config.env_id, 0) as env:
-        space = augmented_space(env.observation_space, env.action_space, config.delay)
-        obs_dim, low, high = env.observation_space.shape[0], env.action_space.low, env.action_space.high
-        act_dim = env.action_space.shape[0]
+    observation_space, action_space = task_spaces(config.env_id)
+    space = augmented_space(observation_space, action_space, config.delay)
+    obs_dim, low, high = observation_space.shape[0], action_space.low, action_space.high
+    act_dim = action_space.shape[0]
     spec = actor_spec(
         "vdpo", config.env_id, config.delay, "augmented", space.shape[0], act_dim, config.hidden, low, high
     )

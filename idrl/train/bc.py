@@ -22,6 +22,7 @@ from tqdm import tqdm
 from idrl import interrupt
 from idrl.data.loader import choose_episodes, load_dataset
 from idrl.data.samplers import AugmentedSampler, DelayedSampler
+from idrl.envs import task_spaces
 from idrl.errors import IdrlError
 from idrl.experts.teacher import actor_spec
 from idrl.nets import SquashedGaussianActor
@@ -85,7 +86,8 @@ def train_bc(config: BCConfig, run_dir: Path, resume: bool = False, progress: bo
     def inputs(batch: object) -> torch.Tensor:
         return batch.x if config.augmented else batch.obs
 
-    low, high = _bounds(meta.env_id)
+    _, action_space = task_spaces(meta.env_id)
+    low, high = action_space.low.astype(np.float32), action_space.high.astype(np.float32)
     obs_dim = inputs(val_batch).shape[1]
     observation = "augmented" if config.augmented else "delayed"
     name = "bc-aug" if config.augmented else "bc"
@@ -162,10 +164,3 @@ def train_bc(config: BCConfig, run_dir: Path, resume: bool = False, progress: bo
     }
     (run_dir / "result.json").write_text(json.dumps(result, indent=2))
     return result
-
-
-def _bounds(env_id: str) -> tuple[np.ndarray, np.ndarray]:
-    from idrl.envs import make_env
-
-    with make_env(env_id, 0) as env:
-        return env.action_space.low.astype(np.float32), env.action_space.high.astype(np.float32)

@@ -25,7 +25,7 @@ import torch
 from idrl.data.loader import choose_episodes, load_dataset
 from idrl.data.samplers import AugmentedSampler
 from idrl.delay import DelayLine, augmented_space, check_delay
-from idrl.envs import TASKS, make_env
+from idrl.envs import TASKS, task_spaces
 from idrl.errors import IdrlError
 from idrl.experts.teacher import actor_spec
 from idrl.policy import ActorPolicy, PolicySpec, RandomPolicy
@@ -211,11 +211,11 @@ def train_idrl(config: IDRLConfig, run_dir: Path, resume: bool = False, progress
     torch.manual_seed(config.seed)
     episodes = choose_episodes(data.num_episodes, config.n_traj, seed=config.seed)
     expert = AugmentedSampler(data, episodes=episodes, seed=config.seed, device=device)
-    with make_env(meta.env_id, 0) as env:
-        obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
-        low, high = env.action_space.low, env.action_space.high
-        x_dim = augmented_space(env.observation_space, env.action_space, delay).shape[0]
-        random_policy = RandomPolicy(env.action_space)
+    observation_space, action_space = task_spaces(meta.env_id)
+    obs_dim, act_dim = observation_space.shape[0], action_space.shape[0]
+    low, high = action_space.low, action_space.high
+    x_dim = augmented_space(observation_space, action_space, delay).shape[0]
+    random_policy = RandomPolicy(action_space)
     spec = actor_spec(
         "idrl",
         meta.env_id,
