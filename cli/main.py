@@ -8,11 +8,15 @@ from __future__ import annotations
 import shlex
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
 from idrl import interrupt
 from idrl.errors import IdrlError
+
+if TYPE_CHECKING:
+    from idrl.hub.client import Pushed
 
 
 def _command_line() -> str:
@@ -337,6 +341,78 @@ def datasets_check(dataset: str, root: str | None) -> None:
     from idrl.data.catalog import check
 
     click.echo(check(dataset, root))
+
+
+@cli.group()
+def hub() -> None:
+    """Share datasets and experts on the Hugging Face Hub (token: HF_TOKEN or `hf auth login`)."""
+
+
+_revision_option = click.option("--revision", default=None, help="Branch, tag or commit [default: main].")
+
+
+def _report_push(done: Pushed) -> None:
+    state = "already there, unchanged" if done.commit is None else f"commit {done.commit}"
+    click.echo(f"pushed {done.what} -> {done.url} ({state})")
+
+
+@hub.command("push")
+@click.argument("dataset")
+@click.option("--repo-id", required=True, help="ORG/NAME; NAME is the dataset's namespace (Minari's layout).")
+@click.option("--private", is_flag=True, help="Create the repository private.")
+@_revision_option
+@click.option("--license", "license_id", default="cc-by-4.0", show_default=True, help="For the card.")
+@_root_option
+def hub_push(
+    dataset: str, repo_id: str, private: bool, revision: str | None, license_id: str, root: str | None
+) -> None:
+    """Upload DATASET (an id or a path) with a dataset card, in one commit."""
+    from idrl.hub.datasets import push_dataset
+
+    done = push_dataset(
+        dataset, repo_id, private=private, revision=revision, license_id=license_id, root=root
+    )
+    _report_push(done)
+
+
+@hub.command("pull")
+@click.argument("ref")
+@_revision_option
+@_root_option
+def hub_pull(ref: str, revision: str | None, root: str | None) -> None:
+    """Download ORG/NAME (all its datasets) or ORG/NAME/<name-vN> into the local root, verified."""
+    from idrl.hub.datasets import pull_dataset
+
+    for done in pull_dataset(ref, revision=revision, root=root):
+        click.echo(f"{'pulled' if done.fresh else 'already here'}: {done.dataset_id} -> {done.path}")
+
+
+@hub.command("push-expert")
+@click.argument("expert")
+@click.option("--repo-id", required=True, help="ORG/NAME of the model repository.")
+@click.option("--private", is_flag=True, help="Create the repository private.")
+@_revision_option
+@click.option("--license", "license_id", default="mit", show_default=True, help="For the card.")
+def hub_push_expert(expert: str, repo_id: str, private: bool, revision: str | None, license_id: str) -> None:
+    """Upload EXPERT (a shipped expert such as invertedpendulum-v4-d5, or its folder) with a model card."""
+    from idrl.hub.experts import push_expert
+
+    done = push_expert(expert, repo_id, private=private, revision=revision, license_id=license_id)
+    _report_push(done)
+
+
+@hub.command("pull-expert")
+@click.argument("ref")
+@_revision_option
+@click.option(
+    "--out", type=click.Path(file_okay=False), default=None, help="[default: ~/.idrl/experts/ORG/NAME]"
+)
+def hub_pull_expert(ref: str, revision: str | None, out: str | None) -> None:
+    """Download an expert repository as a policy folder, verified (use it with --policy)."""
+    from idrl.hub.experts import pull_expert
+
+    folder, fresh = pull_expert(ref, revision=revision, out=out)
+    click.echo(f"{'pulled' if fresh else 'already here'}: {ref} -> {folder}")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -134,7 +134,7 @@ def save_policy(policy: ActorPolicy, path: str | Path) -> Path:
 
 def load_policy(path: str | Path) -> ActorPolicy:
     """Load a policy folder (or its policy.json) written by `save_policy`; `IdrlError` if unusable."""
-    path = Path(path)
+    path = Path(path).expanduser()
     folder = path.parent if path.name == SPEC_FILE else path
     spec_file, weights_file = folder / SPEC_FILE, folder / WEIGHTS_FILE
     if not spec_file.is_file() or not weights_file.is_file():

@@ -26,8 +26,13 @@ STEP_KEYS = ("actions", "rewards", "terminations", "truncations")
 def resolve_dataset(ref: str | Path, root: str | Path | None = None) -> tuple[Path, str]:
     """The dataset folder (holding ``data/``) and a display name, for an id or a path.
 
-    A path may name the dataset folder, its ``data/`` folder, or ``data/main_data.hdf5``.
+    A path may name the dataset folder, its ``data/`` folder, or ``data/main_data.hdf5``;
+    ``hf://ORG/NAME[/name-vN]`` is pulled from the Hugging Face Hub on first use.
     """
+    if str(ref).startswith("hf://"):
+        from idrl.hub.datasets import resolve_hf  # the network only when asked for
+
+        return resolve_hf(str(ref), root), str(ref)
     path = Path(ref).expanduser()
     if path.exists():
         if path.is_file():

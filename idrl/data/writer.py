@@ -62,6 +62,14 @@ def minari_root(root: Path) -> Iterator[None]:
             os.environ["MINARI_DATASETS_PATH"] = old
 
 
+def register_namespace(dataset_id: str, root: Path) -> None:
+    """Create the Minari namespace of `dataset_id` under `root` if it is missing (Minari lists by it)."""
+    namespace = minari.dataset.minari_dataset.parse_dataset_id(dataset_id)[0]
+    with minari_root(root):
+        if namespace not in list_local_namespaces():
+            create_namespace(namespace)
+
+
 def _buffer(index: int, ep: Episode) -> EpisodeBuffer:
     return EpisodeBuffer(
         id=index,
@@ -103,10 +111,7 @@ def write_dataset(
         raise IdrlError(
             f"dataset {dataset_id} already exists at {target}: pass --force to replace it, or bump -vN"
         )
-    namespace = minari.dataset.minari_dataset.parse_dataset_id(dataset_id)[0]
-    with minari_root(root):
-        if namespace not in list_local_namespaces():  # outside the temporary folder: harmless
-            create_namespace(namespace)
+    register_namespace(dataset_id, root)  # outside the temporary folder: harmless
     env = make_env(env_id, delay, observation="delayed", pre_actions=pre_actions.value)  # for the env spec
     with env, atomic_dir(target, replace=True) as tmp, interrupt.cooperative():
         returns: list[float] = []

@@ -1,0 +1,1 @@
+"""Sharing datasets and experts on the Hugging Face Hub."""
