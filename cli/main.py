@@ -65,7 +65,13 @@ def collect(quiet: bool, **options: object) -> None:
 
 @cli.command()
 @click.option("--dataset", required=True, help="A dataset id or path.")
-@click.option("--algo", type=click.Choice(["idrl", "bc", "bc-aug"]), default="idrl", show_default=True)
+@click.option(
+    "--algo",
+    type=click.Choice(["idrl", "idrl-noaux", "dac", "bc", "bc-aug"]),
+    default="idrl",
+    show_default=True,
+    help="idrl (the paper's), idrl-noaux (plain SAC on x^D), dac (on s_{t-D}), bc (on s_{t-D}), bc-aug (on x^D).",
+)
 @click.option(
     "--steps",
     type=int,
@@ -109,7 +115,7 @@ def train(algo: str, out: str | None, resume: bool, quiet: bool, **options: obje
     else:
         from idrl.train.idrl_trainer import IDRLConfig, train_idrl
 
-        result = train_idrl(IDRLConfig(**options), run_dir, resume=resume, progress=not quiet)
+        result = train_idrl(IDRLConfig(algo=algo, **options), run_dir, resume=resume, progress=not quiet)
     click.echo(f"{algo}: validation return {result['final_validation_return']:.1f} -> {run_dir}")
 
 

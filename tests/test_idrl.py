@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +16,7 @@ from idrl.data.loader import load_dataset
 from idrl.data.samplers import AugmentedSampler, DelayedSampler
 from idrl.errors import IdrlError
 from idrl.policy import load_policy
-from idrl.train.adsac import ADSACConfig, SequenceReplay
+from idrl.train.adsac import ADSAC, ADSACConfig, SequenceReplay
 from idrl.train.discriminator import Discriminator, DiscriminatorConfig
 from idrl.train.idrl_trainer import IDRLConfig, train_idrl
 
@@ -100,17 +102,34 @@ def test_terminations_lead_into_the_absorbing_state(tmp_path: Path) -> None:
     assert np.all(state["terminated"].numpy() == 0)  # with absorbing states nothing is terminal
 
 
-def test_trains_and_exports_the_long_delay_actor(pendulum_dataset: str, tmp_path: Path) -> None:
-    result = train_idrl(tiny(pendulum_dataset, 400), tmp_path / "run", progress=False)
-    assert np.isfinite(result["final_validation_return"]) and result["n_traj"] == 3
+@pytest.mark.parametrize(
+    "algo, observation, x_dim",
+    [("idrl", "augmented", 3 + 3 * 1), ("idrl-noaux", "augmented", 6), ("dac", "delayed", 3)],
+)
+def test_trains_and_exports_the_acting_actor(
+    pendulum_dataset: str, tmp_path: Path, algo: str, observation: str, x_dim: int
+) -> None:
+    result = train_idrl(tiny(pendulum_dataset, 400, algo=algo), tmp_path / "run", progress=False)
+    assert np.isfinite(result["final_validation_return"]) and result["n_traj"] == 3 and result["algo"] == algo
     policy = load_policy(tmp_path / "run" / "policy")
-    assert policy.spec.name == "idrl" and policy.spec.observation == "augmented" and policy.spec.delay == 3
+    assert policy.spec.name == algo and policy.spec.observation == observation and policy.spec.delay == 3
+    assert policy.spec.obs_dim == x_dim
+    config = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert config["algo"] == algo and config["adsac"]["auxiliary"] == (algo == "idrl")
 
 
-def test_resume_repeats_the_run_exactly(pendulum_dataset: str, tmp_path: Path) -> None:
-    train_idrl(tiny(pendulum_dataset, 600), tmp_path / "straight", progress=False)
-    train_idrl(tiny(pendulum_dataset, 300), tmp_path / "resumed", progress=False)
-    train_idrl(tiny(pendulum_dataset, 600), tmp_path / "resumed", resume=True, progress=False)
+def test_without_the_auxiliary_it_is_sac_on_the_actors_input() -> None:
+    """idrl-noaux and dac: one actor, critics on the actor's own input (plus the absorbing flag)."""
+    plain = ADSAC(6, 0, 1, np.array([-2.0]), np.array([2.0]), replace(TINY, auxiliary=False))
+    assert not hasattr(plain, "aux_actor") and set(plain.opts) == {"actor", "critic", "alpha"}
+    assert plain.critic.q1[0].in_features == 6 + 1 + 1  # x, absorbing flag, action
+
+
+@pytest.mark.parametrize("algo", ["idrl", "dac"])
+def test_resume_repeats_the_run_exactly(pendulum_dataset: str, tmp_path: Path, algo: str) -> None:
+    train_idrl(tiny(pendulum_dataset, 600, algo=algo), tmp_path / "straight", progress=False)
+    train_idrl(tiny(pendulum_dataset, 300, algo=algo), tmp_path / "resumed", progress=False)
+    train_idrl(tiny(pendulum_dataset, 600, algo=algo), tmp_path / "resumed", resume=True, progress=False)
     assert_same_policy(tmp_path / "straight" / "policy", tmp_path / "resumed" / "policy")
 
 
@@ -119,6 +138,8 @@ def test_aux_delay_supported_and_bounded(pendulum_dataset: str, tmp_path: Path) 
     assert np.isfinite(result["final_validation_return"])
     with pytest.raises(IdrlError, match=r"--aux-delay must lie in 0\.\.2"):
         train_idrl(tiny(pendulum_dataset, 200, aux_delay=3), tmp_path / "bad", progress=False)
+    with pytest.raises(IdrlError, match="applies to --algo idrl only"):
+        train_idrl(tiny(pendulum_dataset, 200, aux_delay=1, algo="dac"), tmp_path / "bad", progress=False)
 
 
 def test_expert_batches_come_from_the_chosen_trajectories(pendulum_dataset: str) -> None:

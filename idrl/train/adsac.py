@@ -26,6 +26,9 @@ class ADSACConfig(SACConfig):
 
     n_step: int = 3
     absorbing: bool = True  # DAC's absorbing states: indicator input to critics, bootstrap through ends
+    # False: no auxiliary actor, critics on the acting actor's own input; plain SAC with n-step windows
+    # and outside rewards (the idrl-noaux ablation, and DAC's policy optimiser)
+    auxiliary: bool = True
 
 
 class SequenceReplay:
@@ -96,22 +99,26 @@ class ADSAC(nn.Module):
         self.actor = SquashedGaussianActor(
             x_dim, act_dim, config.hidden, lo, hi
         )  # pi^D: acts and is exported
-        self.aux_actor = SquashedGaussianActor(tau_dim, act_dim, config.hidden, lo, hi)  # pi^tau
-        critic_dim = tau_dim + int(config.absorbing)
+        if config.auxiliary:  # created here, before the critics, so that seeds give the same weights as ever
+            self.aux_actor = SquashedGaussianActor(tau_dim, act_dim, config.hidden, lo, hi)  # pi^tau
+        critic_dim = (tau_dim if config.auxiliary else x_dim) + int(config.absorbing)
         self.critic = TwinQ(critic_dim, act_dim, config.hidden)
         self.critic_target = TwinQ(critic_dim, act_dim, config.hidden)
         self.critic_target.load_state_dict(self.critic.state_dict())
         self.critic_target.requires_grad_(False)
         self.log_alpha = nn.Parameter(torch.zeros(()))  # alpha_D
-        self.log_alpha_tau = nn.Parameter(torch.zeros(()))
         self.target_entropy = -float(act_dim) if config.target_entropy is None else config.target_entropy
         self.opts = {
             "actor": torch.optim.Adam(self.actor.parameters(), lr=config.actor_lr, fused=True),
-            "aux_actor": torch.optim.Adam(self.aux_actor.parameters(), lr=config.actor_lr, fused=True),
             "critic": torch.optim.Adam(self.critic.parameters(), lr=config.critic_lr, fused=True),
             "alpha": torch.optim.Adam([self.log_alpha], lr=config.alpha_lr, fused=True),
-            "alpha_tau": torch.optim.Adam([self.log_alpha_tau], lr=config.alpha_lr, fused=True),
         }
+        if config.auxiliary:
+            self.log_alpha_tau = nn.Parameter(torch.zeros(()))
+            self.opts["aux_actor"] = torch.optim.Adam(
+                self.aux_actor.parameters(), lr=config.actor_lr, fused=True
+            )
+            self.opts["alpha_tau"] = torch.optim.Adam([self.log_alpha_tau], lr=config.alpha_lr, fused=True)
 
     def update(
         self,
@@ -135,6 +142,9 @@ class ADSAC(nn.Module):
         (the min of both critics, where the reference code used Q1), each with its temperature step.
         Then Polyak averaging of the target critics. With absorbing states, the critics' input x^tau
         carries DAC's indicator, and a true termination leads into the absorbing state (done = 0).
+        Without the auxiliary (`auxiliary=False`) the critics take x^D itself and this is SAC:
+            y = R + (1 - done) gamma^k (min_i Q_targ_i(x'^D, a') - alpha_D log pi^D(a'|x'^D)),  a' ~ pi^D(x'^D)
+        with every actor step on pi^D.
         """
         cfg = self.config
         b, n = valid.shape
@@ -152,16 +162,25 @@ class ADSAC(nn.Module):
             last = (k - 1).long()
             pick = torch.arange(b, device=valid.device)
             next_x, next_tau = batch["next_x"][pick, last], batch["next_x_tau"][pick, last]
-            next_critic_in = self._critic_input(next_tau, batch["next_absorbing"][pick, last])
+            aux = cfg.auxiliary
+            next_critic_in = self._critic_input(
+                next_tau if aux else next_x, batch["next_absorbing"][pick, last]
+            )
             done = batch["terminated"][pick, last]
-            a1, lp1 = self.aux_actor.sample(next_tau)
+            if aux:
+                a1, lp1 = self.aux_actor.sample(next_tau)
             a2, lp2 = self.actor.sample(next_x)
-            q1_t = self.critic_target.q1(torch.cat([next_critic_in, a1], -1)).squeeze(-1)  # each head once
-            q2_t = self.critic_target.q2(torch.cat([next_critic_in, a2], -1)).squeeze(-1)
-            soft = torch.min(q1_t - self.log_alpha_tau.exp() * lp1, q2_t - self.log_alpha.exp() * lp2)
+            if aux:
+                q1_t = self.critic_target.q1(torch.cat([next_critic_in, a1], -1)).squeeze(
+                    -1
+                )  # each head once
+                q2_t = self.critic_target.q2(torch.cat([next_critic_in, a2], -1)).squeeze(-1)
+                soft = torch.min(q1_t - self.log_alpha_tau.exp() * lp1, q2_t - self.log_alpha.exp() * lp2)
+            else:
+                soft = torch.min(*self.critic_target(next_critic_in, a2)) - self.log_alpha.exp() * lp2
             target = ret + (1 - done) * cfg.gamma**k * soft
         x_tau, action, x = batch["x_tau"][:, 0], batch["action"][:, 0], batch["x"][:, 0]
-        critic_in = self._critic_input(x_tau, batch["absorbing"][:, 0])
+        critic_in = self._critic_input(x_tau if cfg.auxiliary else x, batch["absorbing"][:, 0])
         q1, q2 = self.critic(critic_in, action)
         critic_loss = F.mse_loss(q1, target) + F.mse_loss(q2, target)
         self._step("critic", critic_loss)
@@ -174,7 +193,7 @@ class ADSAC(nn.Module):
         if step % cfg.policy_frequency == 0:
             self.critic.requires_grad_(False)
             for _ in range(cfg.policy_frequency):
-                aux = rng.random() < 0.5
+                aux = cfg.auxiliary and rng.random() < 0.5
                 actor, obs, log_alpha, name = (
                     (self.aux_actor, x_tau, self.log_alpha_tau, "aux_actor")
                     if aux
@@ -186,7 +205,9 @@ class ADSAC(nn.Module):
                 alpha_name = "alpha_tau" if aux else "alpha"
                 self._step(alpha_name, -(log_alpha * (log_prob.detach() + self.target_entropy)).mean())
             self.critic.requires_grad_(True)
-            metrics.update(alpha=self.log_alpha.exp().item(), alpha_tau=self.log_alpha_tau.exp().item())
+            metrics.update(alpha=self.log_alpha.exp().item())
+            if cfg.auxiliary:
+                metrics.update(alpha_tau=self.log_alpha_tau.exp().item())
 
         with torch.no_grad():
             for p, p_targ in zip(self.critic.parameters(), self.critic_target.parameters(), strict=True):

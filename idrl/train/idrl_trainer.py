@@ -1,5 +1,13 @@
 """IDRL (the paper's Algorithm 1): off-policy adversarial IRL on augmented states, optimised by AD-SAC.
 
+The same trainer runs two relatives, so that all three share one discriminator, one policy
+optimiser, one replay and one loop (`IDRLConfig.algo`):
+
+* ``idrl``: discriminator and actor on x^D, AD-SAC with the auxiliary state x^tau;
+* ``idrl-noaux``: the ablation of the auxiliary delay: the same on x^D, with plain SAC (critics on x^D);
+* ``dac``: DAC (Kostrikov et al.) on delayed observations, the paper's baseline: discriminator on
+  (s_{t-D}, a_t) and SAC acting on s_{t-D}.
+
 Per environment step, after `learning_starts`: one discriminator step on an expert batch of
 augmented transitions (x_t, a_t) rebuilt from the dataset against a replay batch, then one AD-SAC
 step whose rewards the frozen discriminator computes afresh for the sampled batch. The
@@ -15,7 +23,7 @@ from __future__ import annotations
 
 import copy
 import json
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +31,7 @@ import numpy as np
 import torch
 
 from idrl.data.loader import choose_episodes, load_dataset
-from idrl.data.samplers import AugmentedSampler
+from idrl.data.samplers import AugmentedBatch, AugmentedSampler, DelayedSampler
 from idrl.delay import DelayLine, augmented_space, check_delay
 from idrl.envs import TASKS, task_spaces
 from idrl.errors import IdrlError
@@ -36,10 +44,24 @@ from idrl.train.loop import VALIDATION_SEED, LoopConfig, prepare_run_dir, run_lo
 
 
 @dataclass(frozen=True)
+class Variant:
+    observation: str  # what the discriminator and the actor see: "augmented" x^D or "delayed" s_{t-D}
+    auxiliary: bool  # AD-SAC's auxiliary actor and critics on x^tau, or plain SAC
+
+
+ALGOS = {
+    "idrl": Variant("augmented", True),
+    "idrl-noaux": Variant("augmented", False),
+    "dac": Variant("delayed", False),
+}
+
+
+@dataclass(frozen=True)
 class IDRLConfig:
     """An IDRL run; saved as config.json, from which it can be repeated."""
 
     dataset: str
+    algo: str = "idrl"  # "idrl", "idrl-noaux" or "dac" (see the module docstring)
     n_traj: int | None = None  # None: every trajectory of the dataset
     steps: int | None = None  # None: the paper's budget (100k InvertedPendulum, 1M others)
     seed: int = 0
@@ -60,7 +82,7 @@ class IDRLAgent:
     def __init__(
         self,
         config: IDRLConfig,
-        expert: AugmentedSampler,
+        expert: AugmentedSampler | DelayedSampler,
         spec: PolicySpec,
         obs_dim: int,
         device: torch.device,
@@ -69,7 +91,8 @@ class IDRLAgent:
         self.device = device
         self.config, self.expert, self.spec = config, expert, spec
         act_dim, tau = spec.act_dim, config.aux_delay
-        tau_dim = obs_dim + tau * act_dim
+        self.auxiliary = cfg.auxiliary
+        tau_dim = obs_dim + tau * act_dim if cfg.auxiliary else 0
         self.low, self.high = (
             np.asarray(spec.action_low, np.float32),
             np.asarray(spec.action_high, np.float32),
@@ -97,7 +120,8 @@ class IDRLAgent:
     def _expert_batch(self, batch_size: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Expert (x, a, absorbing flag); absorbing rows in proportion to the terminated episodes."""
         batch = self.expert.sample(batch_size)
-        x, action, flag = batch.x, batch.action, torch.zeros(batch_size, device=self.device)
+        x = batch.x if isinstance(batch, AugmentedBatch) else batch.obs
+        action, flag = batch.action, torch.zeros(batch_size, device=self.device)
         if self._expert_absorbing:
             share = self._expert_absorbing / (self.expert.num_transitions + self._expert_absorbing)
             rows = torch.from_numpy(self.expert.rng.random(batch_size) < share).to(self.device)
@@ -118,14 +142,21 @@ class IDRLAgent:
     def observe(self, obs, action, reward, next_obs, terminated, truncated, info) -> None:
         x_tau = self.line.augmented()
         self.line.push(action, info["state"])
+        tau = {"x_tau": x_tau} if self.auxiliary else {}  # without the auxiliary: no x^tau columns
         if terminated and self.absorbing:  # into the absorbing state, which then loops on itself
-            self.replay.add(x=obs, x_tau=x_tau, action=action, next_absorbing=1.0)
+            self.replay.add(x=obs, action=action, next_absorbing=1.0, **tau)
             self.replay.add(absorbing=1.0, next_absorbing=1.0, end=True)
             return
+        if self.auxiliary:
+            tau["next_x_tau"] = self.line.augmented()
         self.replay.add(
-            x=obs, x_tau=x_tau, action=action, next_x=next_obs, next_x_tau=self.line.augmented(),
-            terminated=float(terminated), end=terminated or truncated,
-        )  # fmt: skip
+            x=obs,
+            action=action,
+            next_x=next_obs,
+            terminated=float(terminated),
+            end=terminated or truncated,
+            **tau,
+        )
 
     def update(self, step: int, rng: np.random.Generator) -> dict[str, float] | None:
         cfg = self.config.adsac
@@ -189,6 +220,11 @@ def resolve_device(name: str) -> torch.device:
 
 def train_idrl(config: IDRLConfig, run_dir: Path, resume: bool = False, progress: bool = True) -> dict:
     """Train (or resume) IDRL on `config.dataset` in `run_dir`; returns result.json's content."""
+    if config.algo not in ALGOS:
+        raise IdrlError(f"--algo must be one of {', '.join(ALGOS)} here, got {config.algo!r}")
+    variant = ALGOS[config.algo]
+    if config.aux_delay and variant.auxiliary is False:
+        raise IdrlError(f"--aux-delay is AD-SAC's and applies to --algo idrl only, not {config.algo}")
     data = load_dataset(config.dataset)
     meta = data.meta
     delay = meta.delay
@@ -198,11 +234,12 @@ def train_idrl(config: IDRLConfig, run_dir: Path, resume: bool = False, progress
         )
     default_steps = TASKS[meta.env_id].train_steps if meta.env_id in TASKS else 1_000_000
     steps = default_steps if config.steps is None else config.steps
-    config = IDRLConfig(**{**asdict(config), "steps": steps, "adsac": config.adsac, "disc": config.disc})
+    adsac = replace(config.adsac, auxiliary=variant.auxiliary)  # the algorithm decides; saved as such
+    config = IDRLConfig(**{**asdict(config), "steps": steps, "adsac": adsac, "disc": config.disc})
     device = resolve_device(config.device)
     run_dir = Path(run_dir)
     loop = LoopConfig(
-        env_id=meta.env_id, delay=delay, observation="augmented", pre_actions=meta.pre_actions.value, steps=steps,
+        env_id=meta.env_id, delay=delay, observation=variant.observation, pre_actions=meta.pre_actions.value, steps=steps,
         seed=config.seed, eval_every=config.eval_every, eval_episodes=config.eval_episodes,
         checkpoint_every=config.checkpoint_every,
     )  # fmt: skip
@@ -210,17 +247,22 @@ def train_idrl(config: IDRLConfig, run_dir: Path, resume: bool = False, progress
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
     episodes = choose_episodes(data.num_episodes, config.n_traj, seed=config.seed)
-    expert = AugmentedSampler(data, episodes=episodes, seed=config.seed, device=device)
+    sampler = AugmentedSampler if variant.observation == "augmented" else DelayedSampler
+    expert = sampler(data, episodes=episodes, seed=config.seed, device=device)
     observation_space, action_space = task_spaces(meta.env_id)
     obs_dim, act_dim = observation_space.shape[0], action_space.shape[0]
     low, high = action_space.low, action_space.high
-    x_dim = augmented_space(observation_space, action_space, delay).shape[0]
+    x_dim = (
+        augmented_space(observation_space, action_space, delay).shape[0]
+        if variant.observation == "augmented"
+        else obs_dim
+    )
     random_policy = RandomPolicy(action_space)
     spec = actor_spec(
-        "idrl",
+        config.algo,
         meta.env_id,
         delay,
-        "augmented",
+        variant.observation,
         x_dim,
         act_dim,
         config.adsac.hidden,
@@ -238,10 +280,20 @@ def train_idrl(config: IDRLConfig, run_dir: Path, resume: bool = False, progress
         return {"eval/normalised_score": (value - random_return) / (expert_return - random_return)}
 
     result = run_loop(
-        agent, loop, run_dir, resume, progress, desc=f"idrl {meta.env_id} D={delay}", on_eval=normalised
+        agent,
+        loop,
+        run_dir,
+        resume,
+        progress,
+        desc=f"{config.algo} {meta.env_id} D={delay}",
+        on_eval=normalised,
     )
     result.update(
-        dataset=data.name, n_traj=len(episodes), expert_return=expert_return, random_return=random_return
+        algo=config.algo,
+        dataset=data.name,
+        n_traj=len(episodes),
+        expert_return=expert_return,
+        random_return=random_return,
     )
     result["final_normalised_score"] = normalised(0, result["final_validation_return"])[
         "eval/normalised_score"
