@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from idrl.errors import IdrlError
-from idrl.experts.paper import IDRL_RETURNS
-from idrl.experts.zoo import REPORT_EPISODES, evaluate_policy
+from idrl.experts.paper import paper_row
+from idrl.experts.zoo import REPORT_EPISODES, evaluate_policy, find_expert
 from idrl.fileutil import atomic_dir
 from idrl.policy import load_policy
 from idrl.provenance import git_commit, hardware
@@ -44,7 +44,8 @@ def archive(run_dir: Path, results_dir: Path) -> Path:
 
 
 def reference_rows(env_id: str, delay: int, results_dir: Path, episodes: int = REPORT_EPISODES) -> Path:
-    """Uniform-random and zero-action returns in the delayed task, on the report seeds, as a file."""
+    """Uniform-random and zero-action returns in the delayed task, and the delay-free teacher's (the
+    oracle, from the shipped expert's card), on the report seeds, as a file."""
     from idrl.envs import make_env
     from idrl.experts.zoo import REPORT_SEED
     from idrl.policy import RandomPolicy, ZeroPolicy
@@ -56,6 +57,11 @@ def reference_rows(env_id: str, delay: int, results_dir: Path, episodes: int = R
     for policy in policies:
         result = evaluate(policy, env_id, delay, episodes, REPORT_SEED)
         rows[policy.name] = {"return_mean": result.mean, "return_std": result.std, "episodes": episodes}
+    try:  # the oracle: the shipped expert's delay-free teacher, as its card measured it (same seeds)
+        teacher = find_expert(env_id, delay).card["teacher_evaluation"]
+        rows["oracle"] = {k: teacher[k] for k in ("return_mean", "return_std", "episodes")}
+    except IdrlError:
+        pass  # no shipped expert for this task and delay: no oracle row
     path = Path(results_dir) / "reference" / f"{env_id.lower()}-d{delay}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     record = {
@@ -85,9 +91,11 @@ def render(results_dir: Path) -> str:
         "Rendered by `idrl report` from the files under `results/runs/` alone. Each run's final policy was",
         f"evaluated by `idrl results add` on the report seeds ({REPORT_EPISODES} deterministic episodes in the",
         "delayed environment; training validated on other seeds). Commands, configs, commits and hardware",
-        "are in each run's folder. The paper's column is its Table 1 (1,000 demonstrations), cited.",
+        "are in each run's folder. The paper's column is the same algorithm's row in its Table 2 (delay 10,",
+        "same number of demonstrations) or else Table 1 (1,000 demonstrations, marked), cited, mean +- std",
+        "over its 5 seeds.",
         "",
-        "| algorithm | task | delay | demos | seeds | final return (mean +- std over seeds) | expert | paper IDRL |",
+        "| algorithm | task | delay | demos | seeds | final return (mean +- std over seeds) | expert | paper |",
         "|---|---|---:|---:|---:|---:|---:|---:|",
     ]
     for (algo, env_id, delay, n_traj), runs in sorted(
@@ -95,22 +103,36 @@ def render(results_dir: Path) -> str:
     ):
         returns = np.array([r["eval"]["return_mean"] for r in runs])
         expert = runs[0]["result"].get("expert_return")
-        paper = IDRL_RETURNS.get((env_id, delay))
+        paper = paper_row(algo, env_id, delay, n_traj)
+        cited = "-"
+        if paper is not None:
+            (mean, std), n = paper
+            cited = f"{mean:.2f} +- {std:.2f}" + ("" if n == n_traj else f" ({n} demos)")
         lines.append(
             f"| {algo} | {env_id} | {delay} | {n_traj} | {len(runs)} | {returns.mean():.2f} +- {returns.std():.2f} | "
-            f"{'-' if expert is None else f'{expert:.2f}'} | {'-' if paper is None else f'{paper:.2f}'} |"
+            f"{'-' if expert is None else f'{expert:.2f}'} | {cited} |"
         )
     references = [json.loads(p.read_text()) for p in Path(results_dir).glob("reference/*.json")]
     references.sort(key=lambda r: (r["env_id"], r["delay"]))
     if references:
-        lines += ["", "Reference rows (same seeds): a policy at these levels has learned nothing.", ""]
-        lines += ["| task | delay | uniform random | zero action |", "|---|---:|---:|---:|"]
+        lines += [
+            "",
+            "Reference rows (same seeds): at the uniform-random or zero-action level a policy has learned nothing; "
+            "the oracle acts on the undelayed state, an upper reference.",
+            "",
+        ]
+        lines += [
+            "| task | delay | uniform random | zero action | oracle (the expert's delay-free teacher) |",
+            "|---|---:|---:|---:|---:|",
+        ]
         for r in references:
             cells = [
                 f"{r['rows'][k]['return_mean']:.2f} +- {r['rows'][k]['return_std']:.2f}"
-                for k in ("random", "zero-action")
+                if k in r["rows"]
+                else "-"
+                for k in ("random", "zero-action", "oracle")
             ]
-            lines.append(f"| {r['env_id']} | {r['delay']} | {cells[0]} | {cells[1]} |")
+            lines.append(f"| {r['env_id']} | {r['delay']} | {' | '.join(cells)} |")
     lines += ["", "Runs:", ""]
     for runs in groups.values():
         for r in runs:
