@@ -33,6 +33,8 @@ def archive(run_dir: Path, results_dir: Path) -> Path:
     result = json.loads((run_dir / "result.json").read_text())
     policy = load_policy(run_dir / "policy")
     algo = result.get("algo", policy.spec.name)
+    if json.loads((run_dir / "config.json").read_text()).get("bf16"):
+        algo += "+bf16"  # its own row: the learning-parity check of bfloat16 autocast
     target = Path(results_dir) / "runs" / algo / run_dir.parent.name / run_dir.name
     evaluation = {**evaluate_policy(policy), "git_commit": git_commit(), "hardware": hardware()}
     with atomic_dir(target, replace=True) as tmp:
