@@ -193,8 +193,13 @@ def test_results_are_filed_and_reported(pendulum_dataset: str, tmp_path: Path) -
     train_idrl(tiny(pendulum_dataset, 200), tmp_path / "runs" / "ds" / "n3-s0", progress=False)
     folder = archive(tmp_path / "runs" / "ds" / "n3-s0", tmp_path / "results")
     assert (folder / "eval.json").exists() and (folder / "policy" / "model.safetensors").exists()
+    evaluation = json.loads((folder / "eval.json").read_text())
+    assert evaluation["seed_set"] == 2 and evaluation["best"]["seed_set"] == 2  # report seeds, not validation
+    assert (folder / "best" / "model.safetensors").exists()
     from idrl.experiments.report import reference_rows
 
     reference_rows("InvertedPendulum-v4", 5, tmp_path / "results", episodes=3)
     table = render(tmp_path / "results")
-    assert "| idrl | Pendulum-v1 | 3 | 3 | 1 |" in table and "| InvertedPendulum-v4 | 5 |" in table
+    best = f"{evaluation['best']['return_mean']:.2f} +- 0.00"
+    assert f"| idrl | Pendulum-v1 | 3 | 3 | 1 | {evaluation['return_mean']:.2f} +- 0.00 | {best} |" in table
+    assert "| InvertedPendulum-v4 | 5 |" in table and "oracle" in table

@@ -37,10 +37,17 @@ def archive(run_dir: Path, results_dir: Path) -> Path:
         algo += "+bf16"  # its own row: the learning-parity check of bfloat16 autocast
     target = Path(results_dir) / "runs" / algo / run_dir.parent.name / run_dir.name
     evaluation = {**evaluate_policy(policy), "git_commit": git_commit(), "hardware": hardware()}
+    best = (
+        run_dir / "best"
+    )  # selected on the validation seeds during training, judged here on the report seeds
+    if best.is_dir():
+        evaluation["best"] = evaluate_policy(load_policy(best))
     with atomic_dir(target, replace=True) as tmp:
         for name in FILES:
             shutil.copy2(run_dir / name, tmp / name)
-        shutil.copytree(run_dir / "policy", tmp / "policy")
+        for folder in ("policy", "best"):
+            if (run_dir / folder).is_dir():
+                shutil.copytree(run_dir / folder, tmp / folder)
         (tmp / "eval.json").write_text(json.dumps(evaluation, indent=2) + "\n")
     return target
 
@@ -93,17 +100,20 @@ def render(results_dir: Path) -> str:
         "Rendered by `idrl report` from the files under `results/runs/` alone. Each run's final policy was",
         f"evaluated by `idrl results add` on the report seeds ({REPORT_EPISODES} deterministic episodes in the",
         "delayed environment; training validated on other seeds). Commands, configs, commits and hardware",
-        "are in each run's folder. The paper's column is the same algorithm's row in its Table 2 (delay 10,",
+        'are in each run\'s folder. "Best on validation": the policy each run kept as its best on the validation',
+        "seeds during training (`best/`), evaluated on the report seeds. The paper's column is the same algorithm's row in its Table 2 (delay 10,",
         "same number of demonstrations) or else Table 1 (1,000 demonstrations, marked), cited, mean +- std",
         "over its 5 seeds.",
         "",
-        "| algorithm | task | delay | demos | seeds | final return (mean +- std over seeds) | expert | paper |",
-        "|---|---|---:|---:|---:|---:|---:|---:|",
+        "| algorithm | task | delay | demos | seeds | final return (mean +- std over seeds) | best on validation | expert | paper |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for (algo, env_id, delay, n_traj), runs in sorted(
         groups.items(), key=lambda kv: (*kv[0][:3], kv[0][3] or 0)
     ):
         returns = np.array([r["eval"]["return_mean"] for r in runs])
+        bests = [r["eval"]["best"]["return_mean"] for r in runs if "best" in r["eval"]]
+        best = f"{np.mean(bests):.2f} +- {np.std(bests):.2f}" if len(bests) == len(runs) else "-"
         expert = runs[0]["result"].get("expert_return")
         paper = paper_row(algo, env_id, delay, n_traj)
         cited = "-"
@@ -112,7 +122,7 @@ def render(results_dir: Path) -> str:
             cited = f"{mean:.2f} +- {std:.2f}" + ("" if n == n_traj else f" ({n} demos)")
         lines.append(
             f"| {algo} | {env_id} | {delay} | {n_traj} | {len(runs)} | {returns.mean():.2f} +- {returns.std():.2f} | "
-            f"{'-' if expert is None else f'{expert:.2f}'} | {cited} |"
+            f"{best} | {'-' if expert is None else f'{expert:.2f}'} | {cited} |"
         )
     references = [json.loads(p.read_text()) for p in Path(results_dir).glob("reference/*.json")]
     references.sort(key=lambda r: (r["env_id"], r["delay"]))
