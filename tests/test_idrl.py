@@ -199,7 +199,12 @@ def test_results_are_filed_and_reported(pendulum_dataset: str, tmp_path: Path) -
     from idrl.experiments.report import reference_rows
 
     reference_rows("InvertedPendulum-v4", 5, tmp_path / "results", episodes=3)
-    table = render(tmp_path / "results")
+    from idrl.experiments.report import curves
+
+    figures = curves(tmp_path / "results", tmp_path / "figures")
+    assert [f.name for f in figures] == ["pendulum-v1-d3-n3.png"] and figures[0].stat().st_size > 1000
+    table = render(tmp_path / "results", figures, relative_to=tmp_path)
+    assert "![pendulum-v1-d3-n3](figures/pendulum-v1-d3-n3.png)" in table
     best = f"{evaluation['best']['return_mean']:.2f} +- 0.00"
     assert f"| idrl | Pendulum-v1 | 3 | 3 | 1 | {evaluation['return_mean']:.2f} +- 0.00 | {best} |" in table
     assert "| InvertedPendulum-v4 | 5 |" in table and "oracle" in table

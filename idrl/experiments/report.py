@@ -9,6 +9,7 @@ in ``eval.json``. `render(results_dir)` builds docs/results.md from those files 
 from __future__ import annotations
 
 import json
+import os
 import shutil
 from collections import defaultdict
 from pathlib import Path
@@ -84,8 +85,20 @@ def reference_rows(env_id: str, delay: int, results_dir: Path, episodes: int = R
     return path
 
 
-def render(results_dir: Path) -> str:
-    """docs/results.md: one row per (algorithm, task, delay, demonstrations), mean and std over seeds."""
+OFFLINE = ("bc", "bc-aug")  # trained on the data alone: their curves count updates, not environment steps
+COLORS = {
+    "idrl": "C0",
+    "idrl-noaux": "C1",
+    "dac": "C2",
+    "airl": "C3",
+    "bc": "C4",
+    "bc-aug": "C5",
+    "idrl+bf16": "C6",
+}
+
+
+def _groups(results_dir: Path) -> dict[tuple, list[dict]]:
+    """The filed runs by (algorithm, task, delay, demonstrations)."""
     groups: dict[tuple, list[dict]] = defaultdict(list)
     for eval_file in sorted(Path(results_dir).glob("runs/*/*/*/eval.json")):
         folder = eval_file.parent
@@ -94,6 +107,75 @@ def render(results_dir: Path) -> str:
         algo = folder.parent.parent.name
         key = (algo, result["env_id"], result["delay"], result.get("n_traj"))
         groups[key].append({"folder": folder, "result": result, "eval": evaluation})
+    return groups
+
+
+def _curve(folder: Path) -> tuple[np.ndarray, np.ndarray]:
+    """(steps, validation return) of one run, from its metrics.jsonl."""
+    rows = [json.loads(line) for line in (folder / "metrics.jsonl").read_text().splitlines()]
+    points = [(r["step"], r["eval/return"]) for r in rows if "eval/return" in r]
+    return np.array([p[0] for p in points]), np.array([p[1] for p in points])
+
+
+def curves(results_dir: Path, figures_dir: Path) -> list[Path]:
+    """One PNG per (task, delay, demonstrations): each online algorithm's validation return during
+    training, mean over seeds with a band from the lowest to the highest seed; offline ones (BC) and
+    the reference rows as horizontal lines at their final report-seed returns."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    groups = _groups(results_dir)
+    settings = sorted({key[1:] for key in groups}, key=lambda k: (k[0], k[1], k[2] or 0))
+    figures_dir = Path(figures_dir)
+    figures_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for env_id, delay, n_traj in settings:
+        fig, ax = plt.subplots(figsize=(6.4, 4.0))
+        for (algo, *setting), runs in sorted(groups.items()):
+            if tuple(setting) != (env_id, delay, n_traj):
+                continue
+            if algo in OFFLINE:
+                final = np.mean([r["eval"]["return_mean"] for r in runs])
+                label = f"{algo} (offline, final; {len(runs)} seeds)"
+                ax.axhline(final, ls="--", lw=1, color=COLORS.get(algo, "C7"), label=label)
+                continue
+            series = [_curve(r["folder"]) for r in runs]
+            steps = sorted(set.intersection(*(set(s.tolist()) for s, _ in series)))
+            values = np.array(
+                [[dict(zip(s.tolist(), v.tolist(), strict=True))[t] for t in steps] for s, v in series]
+            )
+            color = COLORS.get(algo, "C7")
+            ax.plot(steps, values.mean(0), color=color, label=f"{algo} ({len(runs)} seeds)")
+            ax.fill_between(steps, values.min(0), values.max(0), color=color, alpha=0.2)
+        reference = Path(results_dir) / "reference" / f"{env_id.lower()}-d{delay}.json"
+        if reference.exists():
+            for name, row in json.loads(reference.read_text())["rows"].items():
+                ax.axhline(row["return_mean"], ls=":", lw=1, color="grey")
+                ax.annotate(
+                    name,
+                    (0.99, row["return_mean"]),
+                    fontsize=7,
+                    color="grey",
+                    ha="right",
+                    va="bottom",
+                    xycoords=("axes fraction", "data"),
+                )
+        ax.set(xlabel="environment steps", ylabel="validation return (10 episodes)",
+               title=f"{env_id}, delay {delay}, {n_traj} demonstrations")  # fmt: skip
+        ax.legend(fontsize=7, loc="best")
+        fig.tight_layout()
+        path = figures_dir / f"{env_id.lower()}-d{delay}-n{n_traj}.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def render(results_dir: Path, figures: list[Path] | None = None, relative_to: Path | None = None) -> str:
+    """docs/results.md: one row per (algorithm, task, delay, demonstrations), mean and std over seeds."""
+    groups = _groups(results_dir)
     lines = [
         "# Results",
         "",
@@ -145,6 +227,12 @@ def render(results_dir: Path) -> str:
                 for k in ("random", "zero-action", "oracle")
             ]
             lines.append(f"| {r['env_id']} | {r['delay']} | {' | '.join(cells)} |")
+    if figures:
+        lines += ["", "## Learning curves", "",
+                  "Validation return during training (mean over seeds, band from the lowest to the highest seed);",
+                  "dashed: offline methods at their final return; dotted: the reference rows.", ""]  # fmt: skip
+        base = Path(relative_to) if relative_to else Path(".")
+        lines += [f"![{p.stem}]({os.path.relpath(p, base)})" for p in figures]
     lines += ["", "Runs:", ""]
     for runs in groups.values():
         for r in runs:
