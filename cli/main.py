@@ -99,9 +99,12 @@ def collect(quiet: bool, **options: object) -> None:
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def train(algo: str, out: str | None, resume: bool, quiet: bool, **options: object) -> None:
     """Recover the expert's behaviour from a delayed-demonstration dataset."""
-    name = str(options["dataset"]).rstrip("/").replace("/", "_")
+    from idrl.train.loop import default_run_dir
+
     run_dir = (
-        Path(out) if out else Path("runs") / algo / name / f"n{options['n_traj'] or 'all'}-s{options['seed']}"
+        Path(out)
+        if out
+        else default_run_dir("runs", algo, options["dataset"], options["n_traj"], options["seed"])
     )
     if algo in ("bc", "bc-aug"):
         from idrl.train.bc import BCConfig, train_bc
@@ -349,6 +352,40 @@ def datasets_check(dataset: str, root: str | None) -> None:
     from idrl.data.catalog import check
 
     click.echo(check(dataset, root))
+
+
+@cli.command("sweep")
+@click.argument("spec", type=click.Path(exists=True, dir_okay=False))
+@click.option("--backend", type=click.Choice(["local", "ray"]), default="local", show_default=True)
+@click.option(
+    "--workers", type=int, default=2, show_default=True, help="Cells at once (local, or a Ray started here)."
+)
+@click.option("--address", default=None, help="Ray: join this cluster instead of starting one.")
+@click.option("--retries", type=int, default=1, show_default=True, help="Reruns of a crashed cell.")
+@click.option("--dry-run", is_flag=True, help="Show the spec and its cells, run nothing.")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+def sweep_cmd(
+    spec: str, backend: str, workers: int, address: str | None, retries: int, dry_run: bool, quiet: bool
+) -> None:
+    """Run a grid of training runs from a YAML SPEC; finished cells are skipped, stopped ones resume."""
+    from idrl.experiments.sweep import SweepSpec, describe, sweep
+
+    grid = SweepSpec.load(spec)
+    if dry_run:
+        click.echo(describe(grid))
+        return
+    report = sweep(
+        grid, backend=backend, workers=workers, retries=retries, address=address, progress=not quiet
+    )
+    click.echo(
+        f"sweep: {len(report.done)} filed now, {len(report.skipped)} filed before, {len(report.failed)} failed"
+    )
+    for name, error in report.failed.items():
+        click.echo(f"failed: {name}: {error}", err=True)
+    if report.failed:
+        raise IdrlError(
+            f"{len(report.failed)} cells failed (listed above); fix and run the sweep again to retry them"
+        )
 
 
 @cli.group()

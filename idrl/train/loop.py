@@ -98,6 +98,12 @@ class LoopConfig:
                 raise IdrlError(f"{flag} must be a positive integer, got {value!r}")
 
 
+def default_run_dir(runs: str | Path, algo: str, dataset: str, n_traj: int | None, seed: int) -> Path:
+    """Where a training run lives unless told otherwise: the same for `idrl train` and a sweep's cell."""
+    name = str(dataset).rstrip("/").replace("://", "_").replace("/", "_")
+    return Path(runs) / algo / name / f"n{n_traj or 'all'}-s{seed}"
+
+
 def prepare_run_dir(run_dir: Path, config_json: dict[str, Any], resume: bool) -> None:
     """Refuse to clobber a run or to resume a different one; write config.json."""
     ckpt = run_dir / "checkpoint.pt"

@@ -1,0 +1,272 @@
+"""The experiment grid: tasks x delays x demonstration counts x algorithms x seeds, run and filed.
+
+A sweep is a YAML spec (`SweepSpec`). Each cell is one `idrl train` run in the same run folder the
+command line would use, filed with `idrl results add` when it finishes. A sweep is resumable by
+construction: a filed cell is skipped, a finished but unfiled one is filed, a stopped one resumes
+from its checkpoint (bc, minutes long, restarts), and a crashed cell is retried (`retries`) while
+the others go on. Datasets are made once, before any cell starts. Backends: ``local`` (a process
+pool, one torch thread per cell) and ``ray`` (one task per cell, `pip install idrl[ray]`).
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import traceback
+from collections.abc import Iterator
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from dataclasses import asdict, dataclass, field
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import yaml
+from tqdm import tqdm
+
+from idrl.errors import IdrlError
+from idrl.train.loop import default_run_dir
+
+ALGOS = ("idrl", "idrl-noaux", "dac", "bc", "bc-aug")
+BACKENDS = ("local", "ray")
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """What a sweep runs; read from YAML, every key optional but `tasks` and `delays`."""
+
+    tasks: tuple[str, ...]
+    delays: tuple[int, ...]
+    demos: tuple[int | None, ...] = (100,)  # None: every trajectory of the dataset
+    algos: tuple[str, ...] = ("idrl",)
+    seeds: tuple[int, ...] = (0,)
+    dataset: str = "idrl/{task}-d{delay}-expert-v0"  # {task} is the task id in lower case
+    # a missing dataset: "manifest" makes a standard one (`idrl datasets make`), "random:N" collects
+    # N random-policy episodes (tiny sweeps, tests), "none" fails the sweep
+    make: str = "manifest"
+    steps: int | None = None  # environment steps (bc: updates); None: the defaults
+    runs: str = "runs"
+    results: str = "results"
+    idrl: dict[str, Any] = field(default_factory=dict)  # IDRLConfig fields for idrl, idrl-noaux and dac
+    bc: dict[str, Any] = field(default_factory=dict)  # BCConfig fields for bc and bc-aug
+
+    @staticmethod
+    def load(path: str | Path) -> SweepSpec:
+        path = Path(path)
+        try:
+            raw = yaml.safe_load(path.read_text()) or {}
+        except (OSError, yaml.YAMLError) as err:
+            raise IdrlError(f"cannot read the sweep spec {path}: {err}") from None
+        known = set(SweepSpec.__dataclass_fields__)
+        unknown = sorted(set(raw) - known)
+        if unknown:
+            raise IdrlError(
+                f"{path}: unknown keys {', '.join(unknown)}; the keys are {', '.join(sorted(known))}"
+            )
+        if "tasks" not in raw or "delays" not in raw:
+            raise IdrlError(f"{path}: a sweep needs `tasks` and `delays` lists")
+        lists = ("tasks", "delays", "demos", "algos", "seeds")
+        fields = {k: tuple(v if isinstance(v, list) else [v]) if k in lists else v for k, v in raw.items()}
+        spec = SweepSpec(**fields)
+        bad = sorted(set(spec.algos) - set(ALGOS))
+        if bad:
+            raise IdrlError(f"{path}: unknown algos {', '.join(bad)}; choose from {', '.join(ALGOS)}")
+        return spec
+
+
+@dataclass(frozen=True)
+class Cell:
+    task: str
+    delay: int
+    demos: int | None
+    algo: str
+    seed: int
+    dataset: str
+
+    @property
+    def name(self) -> str:
+        return f"{self.algo} {self.task} D={self.delay} n={self.demos or 'all'} s={self.seed}"
+
+
+def cells(spec: SweepSpec) -> list[Cell]:
+    grid = itertools.product(spec.tasks, spec.delays, spec.demos, spec.algos, spec.seeds)
+    return [Cell(t, d, n, a, s, spec.dataset.format(task=t.lower(), delay=d)) for t, d, n, a, s in grid]
+
+
+def _filed(spec: SweepSpec, cell: Cell) -> Path:
+    folder = default_run_dir(spec.runs, cell.algo, cell.dataset, cell.demos, cell.seed)
+    return Path(spec.results) / "runs" / cell.algo / folder.parent.name / folder.name / "eval.json"
+
+
+def prepare_datasets(spec: SweepSpec, progress: bool = True) -> None:
+    """Make every dataset the grid needs, once, before cells start (so that no two cells race)."""
+    from idrl.data.loader import resolve_dataset
+
+    for dataset, task, delay in sorted({(c.dataset, c.task, c.delay) for c in cells(spec)}):
+        try:
+            resolve_dataset(dataset)
+            continue
+        except IdrlError:
+            if spec.make == "none":
+                raise
+        if spec.make == "manifest":
+            from idrl.data.manifest import make
+
+            make(dataset, progress=progress)
+        elif spec.make.startswith("random:"):
+            from idrl.data.collect import CollectConfig, collect
+
+            n = int(spec.make.split(":", 1)[1])
+            collect(CollectConfig(env_id=task, delay=delay, n_episodes=n, policy="random", dataset_id=dataset),
+                    progress=progress)  # fmt: skip
+        else:
+            raise IdrlError(f"make must be manifest, random:N or none, got {spec.make!r}")
+
+
+def run_cell(spec: SweepSpec, cell: Cell) -> str:
+    """Train (or resume, or only file) one cell, then file it; runs in a worker process."""
+    import torch
+
+    from idrl.experiments.report import archive
+
+    torch.set_num_threads(1)
+    folder = default_run_dir(spec.runs, cell.algo, cell.dataset, cell.demos, cell.seed)
+    if not (folder / "result.json").exists():
+        if cell.algo in ("bc", "bc-aug"):
+            from idrl.train.bc import BCConfig, train_bc
+
+            steps = {} if spec.steps is None else {"max_updates": spec.steps}
+            config = BCConfig(dataset=cell.dataset, augmented=cell.algo == "bc-aug", n_traj=cell.demos,
+                              seed=cell.seed, **{**spec.bc, **steps})  # fmt: skip
+            train_bc(config, folder, progress=False)
+        else:
+            from idrl.train.adsac import ADSACConfig
+            from idrl.train.discriminator import DiscriminatorConfig
+            from idrl.train.idrl_trainer import IDRLConfig, train_idrl
+
+            extra = dict(spec.idrl)
+            nested = {"adsac": ADSACConfig, "disc": DiscriminatorConfig}
+            extra.update({k: cls(**_tuples(extra[k])) for k, cls in nested.items() if k in extra})
+            config = IDRLConfig(dataset=cell.dataset, algo=cell.algo, n_traj=cell.demos, seed=cell.seed,
+                                steps=spec.steps, **extra)  # fmt: skip
+            train_idrl(config, folder, resume=(folder / "checkpoint.pt").exists(), progress=False)
+    return str(archive(folder, Path(spec.results)))
+
+
+def _tuples(fields: dict[str, Any]) -> dict[str, Any]:
+    """YAML lists as the tuples the config dataclasses hold."""
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in fields.items()}
+
+
+@dataclass
+class SweepReport:
+    done: list[str] = field(default_factory=list)  # filed now
+    skipped: list[str] = field(default_factory=list)  # filed before
+    failed: dict[str, str] = field(default_factory=dict)  # cell -> its last error
+
+
+def sweep(
+    spec: SweepSpec,
+    backend: str = "local",
+    workers: int = 2,
+    retries: int = 1,
+    address: str | None = None,
+    progress: bool = True,
+) -> SweepReport:
+    """Run every cell not filed yet; a failing cell is retried `retries` times, the others go on."""
+    if backend not in BACKENDS:
+        raise IdrlError(f"--backend must be local or ray, got {backend!r}")
+    if workers < 1 or retries < 0:
+        raise IdrlError(f"--workers must be at least 1 and --retries at least 0, got {workers} and {retries}")
+    report, todo = SweepReport(), []
+    for cell in cells(spec):
+        if _filed(spec, cell).exists():
+            report.skipped.append(cell.name)
+        else:
+            todo.append(cell)
+    if not todo:
+        return report
+    prepare_datasets(spec, progress=progress)
+    pool = (LocalBackend if backend == "local" else RayBackend)(spec, workers, address)
+    attempts = dict.fromkeys(todo, 0)
+    bar = tqdm(total=len(todo), unit="cell", desc="sweep", disable=not progress)
+    try:
+        running = {pool.submit(cell): cell for cell in todo}
+        while running:
+            for handle, error in pool.finished(list(running)):
+                cell = running.pop(handle)
+                attempts[cell] += 1
+                if error is not None and attempts[cell] <= retries:
+                    running[pool.submit(cell)] = cell
+                    continue
+                if error is None:
+                    report.done.append(cell.name)
+                else:
+                    report.failed[cell.name] = "".join(traceback.format_exception_only(error)).strip()
+                bar.update()
+                bar.set_postfix(done=len(report.done), running=len(running), failed=len(report.failed))
+    finally:
+        bar.close()
+        pool.close()
+    return report
+
+
+class LocalBackend:
+    """A pool of worker processes on this machine (spawned: each imports torch afresh, one thread)."""
+
+    def __init__(self, spec: SweepSpec, workers: int, address: str | None) -> None:
+        self.spec = spec
+        self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"))
+
+    def submit(self, cell: Cell) -> Future:
+        return self.pool.submit(run_cell, self.spec, cell)
+
+    def finished(self, handles: list[Future]) -> Iterator[tuple[Future, BaseException | None]]:
+        done, _ = wait(handles, return_when=FIRST_COMPLETED)
+        for future in done:
+            yield future, future.exception()
+
+    def close(self) -> None:
+        self.pool.shutdown(wait=True, cancel_futures=True)
+
+
+class RayBackend:
+    """One Ray task per cell, on a local Ray started here (`workers` CPUs) or on a cluster (`address`)."""
+
+    def __init__(self, spec: SweepSpec, workers: int, address: str | None) -> None:
+        try:
+            import ray
+        except ImportError:
+            raise IdrlError("--backend ray needs Ray: pip install 'idrl[ray]'") from None
+        self.ray, self.spec, self.started = ray, spec, not ray.is_initialized()
+        if self.started:
+            # Ray starts its workers at nice 15; here the cells are the work, not a background chore
+            # (at 15, beside other busy processes, a worker took 50 s to import torch)
+            os.environ.setdefault("RAY_worker_niceness", "0")
+            ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False,
+                     log_to_driver=False)  # fmt: skip
+        self.task = ray.remote(num_cpus=1, max_retries=0)(run_cell)
+
+    def submit(self, cell: Cell) -> Any:
+        return self.task.remote(self.spec, cell)
+
+    def finished(self, handles: list[Any]) -> Iterator[tuple[Any, BaseException | None]]:
+        done, _ = self.ray.wait(handles, num_returns=1)
+        for ref in done:
+            try:
+                self.ray.get(ref)
+                yield ref, None
+            except Exception as err:  # a crashed cell: reported and retried, the others go on
+                yield ref, err
+
+    def close(self) -> None:
+        if self.started:
+            self.ray.shutdown()
+
+
+def describe(spec: SweepSpec) -> str:
+    """The spec as the sweep reads it (for --dry-run), and its cells."""
+    plain = {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(spec).items()}
+    lines = [yaml.safe_dump(plain, sort_keys=False).rstrip(), f"# {len(cells(spec))} cells:"]
+    return "\n".join(
+        lines + [f"#   {c.name}{' (filed)' if _filed(spec, c).exists() else ''}" for c in cells(spec)]
+    )

@@ -1,0 +1,97 @@
+"""`idrl sweep`: a 2 x 2 grid of tiny cells on both backends, resumption, crashed cells, bad specs."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+from idrl_cli.main import main
+from test_collect import refused
+
+from idrl.experiments.sweep import SweepSpec, cells, sweep
+from idrl.train.loop import default_run_dir
+
+TINY = {
+    "tasks": ["Pendulum-v1"],
+    "delays": [2, 3],
+    "demos": [3],
+    "algos": ["idrl", "bc"],
+    "seeds": [0],
+    "dataset": "test/{task}-d{delay}-random-v0",
+    "make": "random:4",
+    "steps": 120,
+    "idrl": {
+        "eval_every": 120, "eval_episodes": 1, "checkpoint_every": 60,
+        "adsac": {"hidden": [32, 32], "learning_starts": 40, "batch_size": 16, "buffer_size": 1000},
+        "disc": {"hidden": [32, 32]},
+    },
+    "bc": {"hidden": [32, 32], "check_every": 40, "eval_episodes": 1, "batch_size": 32},
+}  # fmt: skip
+
+
+def write_spec(tmp_path: Path, **changes: object) -> Path:
+    raw = {**TINY, "runs": str(tmp_path / "runs"), "results": str(tmp_path / "results"), **changes}
+    path = tmp_path / "sweep.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    return path
+
+
+def filed(spec: SweepSpec) -> list[Path]:
+    return sorted(Path(spec.results).glob("runs/*/*/*/eval.json"))
+
+
+def test_local_grid_runs_then_resumes_without_redoing(tmp_path: Path) -> None:
+    spec = SweepSpec.load(write_spec(tmp_path))
+    assert len(cells(spec)) == 4
+    # One cell was stopped after its first checkpoint: a checkpoint, no result.
+    idrl_cell = next(c for c in cells(spec) if c.algo == "idrl" and c.delay == 2)
+    stopped = default_run_dir(spec.runs, idrl_cell.algo, idrl_cell.dataset, idrl_cell.demos, idrl_cell.seed)
+    first = sweep(
+        SweepSpec(**{**spec.__dict__, "algos": ("idrl",), "delays": (2,), "steps": 60}), progress=False
+    )
+    assert first.done == [idrl_cell.name]
+    for leftover in ("result.json",):
+        (stopped / leftover).unlink()
+    for f in filed(spec):
+        f.unlink()
+
+    report = sweep(spec, workers=2, progress=False)
+    assert sorted(report.done) == sorted(c.name for c in cells(spec)) and not report.failed
+    assert len(filed(spec)) == 4
+    result = json.loads((stopped / "result.json").read_text())
+    assert result["steps"] == 120  # resumed from the 60-step checkpoint and carried on to the budget
+    stamps = {f: f.stat().st_mtime_ns for f in filed(spec)}
+    again = sweep(spec, progress=False)
+    assert again.done == [] and len(again.skipped) == 4
+    assert {f: f.stat().st_mtime_ns for f in filed(spec)} == stamps  # nothing redone
+
+
+def test_ray_backend_runs_the_grid(tmp_path: Path) -> None:
+    pytest.importorskip("ray")
+    spec = SweepSpec.load(write_spec(tmp_path))
+    report = sweep(spec, backend="ray", workers=2, progress=False)
+    assert sorted(report.done) == sorted(c.name for c in cells(spec)) and not report.failed
+    assert len(filed(spec)) == 4
+
+
+def test_a_crashing_cell_is_retried_and_reported_while_the_others_finish(capsys, tmp_path: Path) -> None:
+    path = write_spec(tmp_path, demos=[3, 99], delays=[2], algos=["bc"])  # 99 > the 4 episodes there
+    code = main(["sweep", str(path), "--quiet", "--retries", "1"])
+    out, err = capsys.readouterr()
+    assert code == 2 and "1 filed now" in out and "1 failed" in out
+    assert "failed: bc Pendulum-v1 D=2 n=99 s=0" in err and "--n-traj must be between 1 and 4" in err
+    assert len(filed(SweepSpec.load(path))) == 1
+
+
+def test_bad_specs_are_refused(capsys, tmp_path: Path) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("tasks: [Pendulum-v1]\n")
+    refused(capsys, "sweep", str(bad), match="needs `tasks` and `delays`")
+    bad.write_text("tasks: [Pendulum-v1]\ndelays: [2]\nalgo: [idrl]\n")
+    refused(capsys, "sweep", str(bad), match="unknown keys algo")
+    bad.write_text("tasks: [Pendulum-v1]\ndelays: [2]\nalgos: [gail]\n")
+    refused(capsys, "sweep", str(bad), match="unknown algos gail")
+    code = main(["sweep", str(write_spec(tmp_path)), "--dry-run"])
+    assert code == 0 and "# 4 cells:" in capsys.readouterr().out
