@@ -177,13 +177,15 @@ def results_reference(env_id: str, delay: int, results_dir: str) -> None:
 @click.argument("results_dir", type=click.Path(exists=True, file_okay=False), default="results")
 @click.option("--out", type=click.Path(dir_okay=False), default="docs/results.md", show_default=True)
 @click.option("--figures", type=click.Path(file_okay=False), default="docs/figures", show_default=True)
-def report(results_dir: str, out: str, figures: str) -> None:
-    """Write the results table and learning curves (docs/results.md, docs/figures/) from the result files alone."""
-    from idrl.experiments.report import curves, render
+@click.option("--latex", type=click.Path(dir_okay=False), default="docs/results.tex", show_default=True)
+def report(results_dir: str, out: str, figures: str, latex: str) -> None:
+    """Write the results tables, learning curves and LaTeX tables from the result files alone."""
+    from idrl.experiments.report import curves, render, render_latex
 
     paths = curves(Path(results_dir), Path(figures))
     Path(out).write_text(render(Path(results_dir), paths, relative_to=Path(out).parent))
-    click.echo(f"wrote {out} and {len(paths)} figures in {figures}")
+    Path(latex).write_text(render_latex(Path(results_dir)))
+    click.echo(f"wrote {out}, {latex} and {len(paths)} figures in {figures}")
 
 
 @cli.group()

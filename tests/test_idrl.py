@@ -208,3 +208,36 @@ def test_results_are_filed_and_reported(pendulum_dataset: str, tmp_path: Path) -
     best = f"{evaluation['best']['return_mean']:.2f} +- 0.00"
     assert f"| idrl | Pendulum-v1 | 3 | 3 | 1 | {evaluation['return_mean']:.2f} +- 0.00 | {best} |" in table
     assert "| InvertedPendulum-v4 | 5 |" in table and "oracle" in table
+
+
+def test_paper_layout_tables_and_aggregate_from_a_fixture_folder(tmp_path: Path) -> None:
+    """Hand-made result files: the expected cells, the bold best, the normalised IQM and LaTeX."""
+    from idrl.experiments.report import render, render_latex
+
+    def filed(algo: str, delay: int, seed: int, ret: float) -> None:
+        folder = tmp_path / "runs" / algo / f"ds-d{delay}" / f"n100-s{seed}"
+        folder.mkdir(parents=True)
+        result = {"env_id": "Task-v0", "delay": delay, "n_traj": 100, "seed": seed, "expert_return": 110.0}
+        (folder / "result.json").write_text(json.dumps(result))
+        (folder / "eval.json").write_text(json.dumps({"return_mean": ret, "return_std": 0.0}))
+
+    for seed, (a, b) in enumerate([(100.0, 30.0), (110.0, 10.0), (90.0, 20.0), (1000.0, 20.0)]):
+        filed("idrl", 5, seed, a)
+        filed("dac", 5, seed, b)
+    filed("dac", 10, 0, 50.0)
+    (tmp_path / "reference").mkdir()
+    reference = {
+        "env_id": "Task-v0",
+        "delay": 5,
+        "rows": {"random": {"return_mean": 10.0, "return_std": 0.0}},
+    }
+    (tmp_path / "reference" / "task-v0-d5.json").write_text(json.dumps(reference))
+    text = render(tmp_path)
+    assert (
+        "| Task-v0 | 5 | 110.00 | 20.00 ± 7.07 (4) | **325.00 ± 389.78 (4)** |" in text
+    )  # dac, idrl columns
+    assert "| Task-v0 | 10 | 110.00 | **50.00 ± 0.00 (1)** | - |" in text
+    # idrl normalised: 0.9, 1.0, 0.8, 9.9 -> IQM of the middle two = 0.95; dac's settings lack D=10's reference
+    assert "| idrl | 4 | 1 | 0.950 |" in text and "| dac | 4 | 1 | 0.100 |" in text
+    tex = render_latex(tmp_path)
+    assert "\\textbf{325.00 $\\pm$ 389.78 (4)}" in tex and tex.count("\\begin{table}") == 3

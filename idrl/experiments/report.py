@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from idrl.errors import IdrlError
+from idrl.experiments import tables
 from idrl.experts.paper import paper_row
 from idrl.experts.zoo import REPORT_EPISODES, evaluate_policy, find_expert
 from idrl.fileutil import atomic_dir
@@ -173,6 +174,16 @@ def curves(results_dir: Path, figures_dir: Path) -> list[Path]:
     return paths
 
 
+def _references(results_dir: Path) -> list[dict]:
+    references = [json.loads(p.read_text()) for p in Path(results_dir).glob("reference/*.json")]
+    return sorted(references, key=lambda r: (r["env_id"], r["delay"]))
+
+
+def render_latex(results_dir: Path) -> str:
+    """The paper-layout tables as LaTeX, from the result files alone."""
+    return tables.latex(_groups(results_dir))
+
+
 def render(results_dir: Path, figures: list[Path] | None = None, relative_to: Path | None = None) -> str:
     """docs/results.md: one row per (algorithm, task, delay, demonstrations), mean and std over seeds."""
     groups = _groups(results_dir)
@@ -206,8 +217,12 @@ def render(results_dir: Path, figures: list[Path] | None = None, relative_to: Pa
             f"| {algo} | {env_id} | {delay} | {n_traj} | {len(runs)} | {returns.mean():.2f} +- {returns.std():.2f} | "
             f"{best} | {'-' if expert is None else f'{expert:.2f}'} | {cited} |"
         )
-    references = [json.loads(p.read_text()) for p in Path(results_dir).glob("reference/*.json")]
-    references.sort(key=lambda r: (r["env_id"], r["delay"]))
+    references = _references(results_dir)
+    lines += ["", "## In the paper's layout", "",
+              "Table 1's layout (by delay, one table per number of demonstrations) and Table 2's (by number of",
+              "demonstrations, one table per delay): final return on the report seeds, mean ± std over seeds",
+              "(their number in parentheses), the best algorithm of each row in bold."]  # fmt: skip
+    lines += tables.markdown(groups, {(r["env_id"], r["delay"]): r for r in references})
     if references:
         lines += [
             "",
