@@ -67,10 +67,10 @@ def collect(quiet: bool, **options: object) -> None:
 @click.option("--dataset", required=True, help="A dataset id or path.")
 @click.option(
     "--algo",
-    type=click.Choice(["idrl", "idrl-noaux", "dac", "bc", "bc-aug"]),
+    type=click.Choice(["idrl", "idrl-noaux", "dac", "airl", "bc", "bc-aug"]),
     default="idrl",
     show_default=True,
-    help="idrl (the paper's), idrl-noaux (plain SAC on x^D), dac (on s_{t-D}), bc (on s_{t-D}), bc-aug (on x^D).",
+    help="idrl (the paper's), idrl-noaux (plain SAC on x^D), dac, airl (PPO), bc (all three on s_{t-D}), bc-aug (on x^D).",
 )
 @click.option(
     "--steps",
@@ -87,7 +87,7 @@ def collect(quiet: bool, **options: object) -> None:
 )
 @click.option("--device", default="auto", show_default=True, help="auto (CUDA if available), cpu or cuda.")
 @click.option("--bf16", is_flag=True, help="bfloat16 autocast of the updates (parameters stay float32).")
-@click.option("--eval-every", type=int, default=5_000, show_default=True)
+@click.option("--eval-every", type=int, default=None, help="[default: 5,000; airl 50,000]")
 @click.option("--threads", type=int, default=1, show_default=True, help="Torch threads (1 is fastest here).")
 @click.option(
     "--out",
@@ -106,7 +106,18 @@ def train(algo: str, out: str | None, resume: bool, quiet: bool, **options: obje
         if out
         else default_run_dir("runs", algo, options["dataset"], options["n_traj"], options["seed"])
     )
-    if algo in ("bc", "bc-aug"):
+    if options["eval_every"] is None:
+        del options["eval_every"]  # each algorithm's own default
+    if algo == "airl":
+        from idrl.train.airl import AIRLConfig, train_airl
+
+        aux_delay, bf16, device = options.pop("aux_delay"), options.pop("bf16"), options.pop("device")
+        if aux_delay or bf16 or device == "cuda":
+            raise IdrlError(
+                "--aux-delay, --bf16 and --device cuda apply to the off-policy trainers, not airl (CPU)"
+            )
+        result = train_airl(AIRLConfig(**options), run_dir, resume=resume, progress=not quiet)
+    elif algo in ("bc", "bc-aug"):
         from idrl.train.bc import BCConfig, train_bc
 
         steps = options["steps"]

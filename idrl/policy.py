@@ -83,12 +83,27 @@ class PolicySpec:
     action_low: tuple[float, ...]
     action_high: tuple[float, ...]
     format_version: int = POLICY_FORMAT_VERSION
+    # Observation normalisation the policy was trained with (PPO's running statistics), applied as
+    # clip((obs - mean) / std, -clip, clip) before the network; None: raw observations.
+    obs_mean: tuple[float, ...] | None = None
+    obs_std: tuple[float, ...] | None = None
+    obs_clip: float = 10.0
 
     @staticmethod
     def from_dict(raw: dict) -> PolicySpec:
         fields = {**raw, "hidden": tuple(raw["hidden"])}
         fields["action_low"], fields["action_high"] = tuple(raw["action_low"]), tuple(raw["action_high"])
+        for key in ("obs_mean", "obs_std"):
+            if fields.get(key) is not None:
+                fields[key] = tuple(fields[key])
         return PolicySpec(**fields)
+
+    def normalise(self, obs: torch.Tensor) -> torch.Tensor:
+        """The network's input: the observation, normalised as in training when the spec says so."""
+        if self.obs_mean is None:
+            return obs
+        mean, std = torch.tensor(self.obs_mean), torch.tensor(self.obs_std)
+        return ((obs - mean) / std).clamp(-self.obs_clip, self.obs_clip)
 
 
 class ActorPolicy:
@@ -117,7 +132,7 @@ class ActorPolicy:
 
     @torch.no_grad()
     def act(self, obs: np.ndarray, rngs: Sequence[np.random.Generator] = ()) -> np.ndarray:
-        action = self.actor.mean_action(torch.as_tensor(obs, dtype=torch.float32))
+        action = self.actor.mean_action(self.spec.normalise(torch.as_tensor(obs, dtype=torch.float32)))
         return action.numpy().astype(np.float32)
 
 

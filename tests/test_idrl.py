@@ -241,3 +241,45 @@ def test_paper_layout_tables_and_aggregate_from_a_fixture_folder(tmp_path: Path)
     assert "| idrl | 4 | 1 | 0.950 |" in text and "| dac | 4 | 1 | 0.100 |" in text
     tex = render_latex(tmp_path)
     assert "\\textbf{325.00 $\\pm$ 389.78 (4)}" in tex and tex.count("\\begin{table}") == 3
+
+
+def airl_tiny(dataset: str, steps: int):
+    from idrl.train.airl import AIRLConfig
+    from idrl.train.ppo import PPOConfig
+
+    # No annealing here: the resume test stops runs by giving a smaller budget, and an annealed
+    # learning rate follows the budget (a real interruption keeps it; the budget change would not).
+    ppo = PPOConfig(hidden=(16, 16), num_steps=128, num_minibatches=4, update_epochs=2, anneal_lr=False)
+    return AIRLConfig(dataset=dataset, steps=steps, eval_every=256, eval_episodes=2, checkpoint_every=100,
+                      disc_updates=4, disc_batch=64, ppo=ppo)  # fmt: skip
+
+
+def test_airl_trains_exports_normalised_policy_and_resumes(tmp_path: Path) -> None:
+    from idrl.data.collect import CollectConfig, collect
+    from idrl.train.airl import train_airl
+
+    path = str(collect(CollectConfig(n_episodes=4, num_envs=4), progress=False))  # the shipped expert, D=5
+    result = train_airl(airl_tiny(path, 1024), tmp_path / "straight", progress=False)
+    assert np.isfinite(result["final_validation_return"]) and result["algo"] == "airl"
+    policy = load_policy(tmp_path / "straight" / "policy")
+    assert (
+        policy.spec.name == "airl" and policy.spec.observation == "delayed" and len(policy.spec.obs_mean) == 4
+    )
+    assert all(s > 0 for s in policy.spec.obs_std)
+    rows = [json.loads(line) for line in (tmp_path / "straight" / "metrics.jsonl").read_text().splitlines()]
+    accuracy = [r["train/disc_expert_accuracy"] for r in rows if "train/disc_expert_accuracy" in r]
+    assert accuracy  # the discriminator was trained and logged
+    train_airl(airl_tiny(path, 500), tmp_path / "resumed", progress=False)  # stops mid-rollout
+    train_airl(airl_tiny(path, 1024), tmp_path / "resumed", resume=True, progress=False)
+    assert_same_policy(tmp_path / "straight" / "policy", tmp_path / "resumed" / "policy")
+
+
+def test_ppo_advantages_stop_at_episode_ends_and_bootstrap_time_limits() -> None:
+    from idrl.train.ppo import gae
+
+    rewards, values, next_values = np.ones(4), np.zeros(4), np.full(4, 10.0)
+    terminated, ends = np.array([0.0, 1.0, 0.0, 0.0]), np.array([0.0, 1.0, 1.0, 0.0])
+    adv, _ = gae(rewards, values, next_values, terminated, ends, gamma=0.5, lam=1.0)
+    # step 1 terminates: no bootstrap; step 2 is cut by a time limit: bootstraps from V(s'), stops there
+    assert adv[1] == 1.0 and adv[2] == 1.0 + 0.5 * 10.0 and adv[0] == 1.0 + 0.5 * 10.0 + 0.5 * adv[1]
+    assert adv[3] == 1.0 + 0.5 * 10.0

@@ -26,7 +26,7 @@ from tqdm import tqdm
 from idrl.errors import IdrlError
 from idrl.train.loop import default_run_dir
 
-ALGOS = ("idrl", "idrl-noaux", "dac", "bc", "bc-aug")
+ALGOS = ("idrl", "idrl-noaux", "dac", "airl", "bc", "bc-aug")
 BACKENDS = ("local", "ray")
 
 
@@ -48,6 +48,7 @@ class SweepSpec:
     results: str = "results"
     idrl: dict[str, Any] = field(default_factory=dict)  # IDRLConfig fields for idrl, idrl-noaux and dac
     bc: dict[str, Any] = field(default_factory=dict)  # BCConfig fields for bc and bc-aug
+    airl: dict[str, Any] = field(default_factory=dict)  # AIRLConfig fields (nested ppo / disc included)
 
     @staticmethod
     def load(path: str | Path) -> SweepSpec:
@@ -131,7 +132,19 @@ def run_cell(spec: SweepSpec, cell: Cell) -> str:
     torch.set_num_threads(1)
     folder = default_run_dir(spec.runs, cell.algo, cell.dataset, cell.demos, cell.seed)
     if not (folder / "result.json").exists():
-        if cell.algo in ("bc", "bc-aug"):
+        if cell.algo == "airl":
+            from idrl.train.airl import AIRLConfig, train_airl
+            from idrl.train.discriminator import DiscriminatorConfig
+            from idrl.train.ppo import PPOConfig
+
+            extra = dict(spec.airl)
+            nested = {"ppo": PPOConfig, "disc": DiscriminatorConfig}
+            extra.update({k: cls(**_tuples(extra[k])) for k, cls in nested.items() if k in extra})
+            config = AIRLConfig(
+                dataset=cell.dataset, n_traj=cell.demos, seed=cell.seed, steps=spec.steps, **extra
+            )
+            train_airl(config, folder, resume=(folder / "checkpoint.pt").exists(), progress=False)
+        elif cell.algo in ("bc", "bc-aug"):
             from idrl.train.bc import BCConfig, train_bc
 
             steps = {} if spec.steps is None else {"max_updates": spec.steps}

@@ -24,6 +24,10 @@ class DiscriminatorConfig:
     # AIRL form off-policy: log pi of old replay actions under today's policy can reach -1e3 and blow
     # the logits up (seen on InvertedPendulum). Clamped to +-log_pi_clamp: our stabilisation.
     log_pi_clamp: float = 10.0
+    # AIRL's shaping (Fu et al.): R(x, a, x') = g(x, a) + gamma (1 - done) h(x') - h(x), h an MLP with
+    # these hidden sizes; None: R = g(x, a), as DAC and IDRL use it
+    shaping: tuple[int, ...] | None = None
+    gamma: float = 0.99
 
 
 class Discriminator(nn.Module):
@@ -32,12 +36,25 @@ class Discriminator(nn.Module):
     def __init__(self, x_dim: int, act_dim: int, config: DiscriminatorConfig) -> None:
         super().__init__()
         self.config = config
-        self.net = mlp(x_dim + act_dim, 1, config.hidden, activation=nn.Tanh)
-        self.opt = torch.optim.Adam(self.net.parameters(), lr=config.lr, fused=True)
+        self.net = mlp(x_dim + act_dim, 1, config.hidden, activation=nn.Tanh)  # g
+        if config.shaping is not None:
+            self.shaping = mlp(x_dim, 1, config.shaping, activation=nn.Tanh)  # h
+        self.opt = torch.optim.Adam(self.parameters(), lr=config.lr, fused=True)
 
-    def logit(self, x: torch.Tensor, action: torch.Tensor, log_pi: torch.Tensor | None) -> torch.Tensor:
-        """log D - log(1 - D): R(x, a) - log pi(a|x) in the AIRL form, R(x, a) in the logit form."""
+    def logit(
+        self,
+        x: torch.Tensor,
+        action: torch.Tensor,
+        log_pi: torch.Tensor | None,
+        next_x: torch.Tensor | None = None,
+        done: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """log D - log(1 - D): R - log pi(a|x) in the AIRL form, R in the logit form; R = g(x, a), or
+        with shaping g(x, a) + gamma (1 - done) h(x') - h(x) (then `next_x` and `done` are needed)."""
         r = self.net(torch.cat([x, action], dim=-1)).squeeze(-1)
+        if self.config.shaping is not None:
+            h, h_next = self.shaping(x).squeeze(-1), self.shaping(next_x).squeeze(-1)
+            r = r + self.config.gamma * (1 - done) * h_next - h
         if self.config.form != "airl":
             return r
         bound = self.config.log_pi_clamp
@@ -45,8 +62,8 @@ class Discriminator(nn.Module):
 
     def update(
         self,
-        expert: tuple[torch.Tensor, torch.Tensor, torch.Tensor | None],
-        policy: tuple[torch.Tensor, torch.Tensor, torch.Tensor | None],
+        expert: tuple[torch.Tensor | None, ...],
+        policy: tuple[torch.Tensor | None, ...],
     ) -> dict[str, float]:
         """One step on the paper's Eq. (disc_loss), expert samples as positives:
 
@@ -55,7 +72,8 @@ class Discriminator(nn.Module):
         (the off-policy form, without importance weights). L_grad = w_gp E[(||grad_z R(z)||_2 - 1)^2]
         at per-sample interpolates z = u (x, a)_replay + (1 - u) (x, a)_expert, u ~ U(0, 1), on R's input
         (the policy's log pi is not a function of theta); L_entropy = -w_ent E[H(Bernoulli(D))].
-        Each tuple is (x, action, log pi(action|x) under the current policy, or None for "logit").
+        Each tuple is (x, action, log pi(action|x) under the current policy, or None for "logit"), and
+        with shaping also (x', done). A zero penalty weight skips the penalty's computation.
         """
         cfg = self.config
         logit_e, logit_p = self.logit(*expert), self.logit(*policy)
@@ -66,11 +84,13 @@ class Discriminator(nn.Module):
         entropy = (
             F.softplus(logits) - logits * torch.sigmoid(logits)
         ).mean()  # Bernoulli entropy from logits
-        z_e, z_p = torch.cat(expert[:2], dim=-1), torch.cat(policy[:2], dim=-1)
-        u = torch.rand(len(z_e), 1, device=z_e.device)
-        z = (u * z_p + (1 - u) * z_e).requires_grad_(True)
-        (grad,) = torch.autograd.grad(self.net(z).sum(), z, create_graph=True)
-        penalty = ((grad.norm(dim=-1) - 1) ** 2).mean()
+        penalty = torch.zeros((), device=logits.device)
+        if cfg.grad_penalty:
+            z_e, z_p = torch.cat(expert[:2], dim=-1), torch.cat(policy[:2], dim=-1)
+            u = torch.rand(len(z_e), 1, device=z_e.device)
+            z = (u * z_p + (1 - u) * z_e).requires_grad_(True)
+            (grad,) = torch.autograd.grad(self.net(z).sum(), z, create_graph=True)
+            penalty = ((grad.norm(dim=-1) - 1) ** 2).mean()
         loss = bce + cfg.grad_penalty * penalty - cfg.entropy_weight * entropy
         self.opt.zero_grad()
         loss.backward()
@@ -83,7 +103,8 @@ class Discriminator(nn.Module):
         }
 
     @torch.no_grad()
-    def reward(self, x: torch.Tensor, action: torch.Tensor, log_pi: torch.Tensor | None) -> torch.Tensor:
-        """The paper's Eq. (reward_design): log(D + delta) - log(1 - D + delta), discriminator frozen."""
-        d = torch.sigmoid(self.logit(x, action, log_pi))
+    def reward(self, *inputs: torch.Tensor | None) -> torch.Tensor:
+        """The paper's Eq. (reward_design): log(D + delta) - log(1 - D + delta), discriminator frozen;
+        `inputs` as `logit` takes them."""
+        d = torch.sigmoid(self.logit(*inputs))
         return torch.log(d + self.config.delta) - torch.log(1 - d + self.config.delta)

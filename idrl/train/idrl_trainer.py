@@ -22,7 +22,6 @@ row per terminated expert episode. Time-limit ends bootstrap as usual.
 from __future__ import annotations
 
 import copy
-import json
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -30,17 +29,16 @@ from typing import Any
 import numpy as np
 import torch
 
-from idrl.data.loader import choose_episodes, load_dataset
+from idrl.data.loader import load_dataset
 from idrl.data.samplers import AugmentedBatch, AugmentedSampler, DelayedSampler
 from idrl.delay import DelayLine, augmented_space, check_delay
 from idrl.envs import TASKS, task_spaces
 from idrl.errors import IdrlError
 from idrl.experts.teacher import actor_spec
-from idrl.policy import ActorPolicy, PolicySpec, RandomPolicy
+from idrl.policy import ActorPolicy, PolicySpec
 from idrl.train.adsac import ADSAC, ADSACConfig, SequenceReplay
 from idrl.train.discriminator import Discriminator, DiscriminatorConfig
-from idrl.train.evaluate import evaluate
-from idrl.train.loop import VALIDATION_SEED, LoopConfig, prepare_run_dir, run_loop
+from idrl.train.loop import run_imitation, start_imitation
 
 
 @dataclass(frozen=True)
@@ -238,15 +236,7 @@ def train_idrl(config: IDRLConfig, run_dir: Path, resume: bool = False, progress
     config = IDRLConfig(**{**asdict(config), "steps": steps, "adsac": adsac, "disc": config.disc})
     device = resolve_device(config.device)
     run_dir = Path(run_dir)
-    loop = LoopConfig(
-        env_id=meta.env_id, delay=delay, observation=variant.observation, pre_actions=meta.pre_actions.value, steps=steps,
-        seed=config.seed, eval_every=config.eval_every, eval_episodes=config.eval_episodes,
-        checkpoint_every=config.checkpoint_every,
-    )  # fmt: skip
-    prepare_run_dir(run_dir, {**asdict(config), "dataset_path": str(data.path)}, resume)
-    torch.set_num_threads(config.threads)
-    torch.manual_seed(config.seed)
-    episodes = choose_episodes(data.num_episodes, config.n_traj, seed=config.seed)
+    loop, episodes = start_imitation(config, data, variant.observation, run_dir, resume)
     sampler = AugmentedSampler if variant.observation == "augmented" else DelayedSampler
     expert = sampler(data, episodes=episodes, seed=config.seed, device=device)
     observation_space, action_space = task_spaces(meta.env_id)
@@ -257,7 +247,6 @@ def train_idrl(config: IDRLConfig, run_dir: Path, resume: bool = False, progress
         if variant.observation == "augmented"
         else obs_dim
     )
-    random_policy = RandomPolicy(action_space)
     spec = actor_spec(
         config.algo,
         meta.env_id,
@@ -271,32 +260,4 @@ def train_idrl(config: IDRLConfig, run_dir: Path, resume: bool = False, progress
         meta.pre_actions.value,
     )
     agent = IDRLAgent(config, expert, spec, obs_dim, device)
-    random_return = evaluate(
-        random_policy, meta.env_id, delay, config.eval_episodes, VALIDATION_SEED, meta.pre_actions
-    ).mean
-    expert_return = meta.return_mean
-
-    def normalised(step: int, value: float) -> dict[str, float]:
-        return {"eval/normalised_score": (value - random_return) / (expert_return - random_return)}
-
-    result = run_loop(
-        agent,
-        loop,
-        run_dir,
-        resume,
-        progress,
-        desc=f"{config.algo} {meta.env_id} D={delay}",
-        on_eval=normalised,
-    )
-    result.update(
-        algo=config.algo,
-        dataset=data.name,
-        n_traj=len(episodes),
-        expert_return=expert_return,
-        random_return=random_return,
-    )
-    result["final_normalised_score"] = normalised(0, result["final_validation_return"])[
-        "eval/normalised_score"
-    ]
-    (run_dir / "result.json").write_text(json.dumps(result, indent=2))
-    return result
+    return run_imitation(agent, config.algo, data, loop, run_dir, resume, progress, len(episodes))

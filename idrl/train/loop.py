@@ -148,6 +148,7 @@ def run_loop(
     logger = RunLogger(run_dir, resume_step=step if resume else None)
     started = time.perf_counter()
     last_ckpt, ep_ret, ep_len, last_eval = step, 0.0, 0, float("nan")
+    metrics: dict[str, float] | None = None
     rate_mark = [step, started]  # for the logged steps per second
     obs, info = env.reset(seed=loop.seed * TRAIN_SEED_STRIDE + episode)
     agent.begin_episode(obs, info)
@@ -160,13 +161,14 @@ def run_loop(
             agent.observe(obs, action, float(reward), next_obs, terminated, truncated, info)
             obs, ep_ret, ep_len, step = next_obs, ep_ret + float(reward), ep_len + 1, step + 1
             bar.update()
-            metrics = agent.update(step, rng)
+            metrics = agent.update(step, rng) or metrics  # agents that update per rollout: the latest
             if metrics and step % loop.log_every == 0:
                 rate = (step - rate_mark[0]) / max(time.perf_counter() - rate_mark[1], 1e-9)
                 rate_mark[:] = [step, time.perf_counter()]
                 logger.log(
                     step, **{f"train/{k}": v for k, v in metrics.items()}, **{"perf/steps_per_s": rate}
                 )
+                metrics = None
             if step % loop.eval_every == 0 or step == loop.steps:
                 policy = agent.policy()
                 result = evaluate(
@@ -216,5 +218,66 @@ def run_loop(
         "hardware": hardware(),
         "software": software_versions(),
     }
+    (run_dir / "result.json").write_text(json.dumps(result, indent=2))
+    return result
+
+
+def start_imitation(
+    config: Any, data: Any, observation: str, run_dir: Path, resume: bool
+) -> tuple[LoopConfig, Any]:
+    """The shared start of a run from demonstrations: its loop, its folder with config.json (the full
+    `config`, its steps resolved), torch threads and seed, and the K demonstrations it learns from."""
+    from dataclasses import asdict
+
+    from idrl.data.loader import choose_episodes
+
+    meta = data.meta
+    loop = LoopConfig(
+        env_id=meta.env_id, delay=meta.delay, observation=observation, pre_actions=meta.pre_actions.value,
+        steps=config.steps, seed=config.seed, eval_every=config.eval_every, eval_episodes=config.eval_episodes,
+        checkpoint_every=config.checkpoint_every,
+    )  # fmt: skip
+    prepare_run_dir(run_dir, {**asdict(config), "dataset_path": str(data.path)}, resume)
+    torch.set_num_threads(config.threads)
+    torch.manual_seed(config.seed)
+    return loop, choose_episodes(data.num_episodes, config.n_traj, seed=config.seed)
+
+
+def run_imitation(
+    agent: Agent,
+    algo: str,
+    data: Any,
+    loop: LoopConfig,
+    run_dir: Path,
+    resume: bool,
+    progress: bool,
+    n_traj: int,
+) -> dict[str, Any]:
+    """`run_loop` for the learners from demonstrations (IDRL, DAC, AIRL): logs the normalised score
+    (R - R_random) / (R_expert - R_random), R_expert the dataset's mean return and R_random a uniform
+    policy's on the validation seeds, and writes result.json with the dataset, both references and
+    the final normalised score."""
+    from idrl.delay import parse_pre_actions
+    from idrl.envs import task_spaces
+    from idrl.policy import RandomPolicy
+
+    meta = data.meta
+    random_policy = RandomPolicy(task_spaces(meta.env_id)[1])
+    pre = parse_pre_actions(loop.pre_actions)
+    random_return = evaluate(
+        random_policy, meta.env_id, loop.delay, loop.eval_episodes, VALIDATION_SEED, pre
+    ).mean
+    expert_return = meta.return_mean
+
+    def normalised(step: int, value: float) -> dict[str, float]:
+        return {"eval/normalised_score": (value - random_return) / (expert_return - random_return)}
+
+    result = run_loop(agent, loop, run_dir, resume, progress, desc=f"{algo} {meta.env_id} D={loop.delay}",
+                      on_eval=normalised)  # fmt: skip
+    result.update(algo=algo, dataset=data.name, n_traj=n_traj, expert_return=expert_return,
+                  random_return=random_return)  # fmt: skip
+    result["final_normalised_score"] = normalised(0, result["final_validation_return"])[
+        "eval/normalised_score"
+    ]
     (run_dir / "result.json").write_text(json.dumps(result, indent=2))
     return result
