@@ -54,25 +54,37 @@ def test_windows_stop_at_episode_ends_and_the_cursor() -> None:
     assert rows["x"][0, 2, 0] == 2
 
 
-@pytest.mark.parametrize("form", ["airl", "logit"])
-def test_discriminator_separates_expert_from_random_data(form: str, capsys) -> None:
-    """The shipped InvertedPendulum-v4 D=5 expert's augmented transitions against a random policy's."""
+@pytest.mark.parametrize(
+    "form, view", [("airl", "augmented"), ("logit", "augmented"), ("airl", "delayed"), ("shaped", "delayed")]
+)
+def test_discriminator_separates_expert_from_random_data(form: str, view: str, capsys) -> None:
+    """The shipped InvertedPendulum-v4 D=5 expert's transitions against a random policy's, as IDRL sees
+    them (augmented), as DAC does (delayed) and as AIRL does (delayed, shaped reward net)."""
     from idrl.data.collect import CollectConfig, collect
+    from idrl.train.airl import AIRL_DISC
 
     torch.manual_seed(0)
-    expert = AugmentedSampler(load_dataset(collect(CollectConfig(n_episodes=2, num_envs=2), progress=False)))
-    random = AugmentedSampler(
-        load_dataset(collect(CollectConfig(n_episodes=50, policy="random"), progress=False))
-    )
-    disc = Discriminator(9, 1, DiscriminatorConfig(form=form))  # the defaults, gradient penalty included
+    sampler = AugmentedSampler if view == "augmented" else DelayedSampler
+    expert = sampler(load_dataset(collect(CollectConfig(n_episodes=2, num_envs=2), progress=False)))
+    random = sampler(load_dataset(collect(CollectConfig(n_episodes=50, policy="random"), progress=False)))
+    config = AIRL_DISC if form == "shaped" else DiscriminatorConfig(form=form)  # the defaults
+    disc = Discriminator(9 if view == "augmented" else 4, 1, config)
 
     def inputs(batch) -> tuple:
+        x = batch.x if view == "augmented" else batch.obs
         # The generator here is the uniform random policy on [-3, 3]: log pi = -log 6 everywhere.
-        return batch.x, batch.action, torch.full((len(batch.x),), -np.log(6.0)) if form == "airl" else None
+        log_pi = None if form == "logit" else torch.full((len(x),), -np.log(6.0))
+        if form != "shaped":
+            return x, batch.action, log_pi
+        return x, batch.action, log_pi, batch.next_obs, batch.terminated.float()
 
     for _ in range(800):
         metrics = disc.update(inputs(expert.sample(128)), inputs(random.sample(128)))
-    assert metrics["disc_expert_accuracy"] > 0.75 and metrics["disc_replay_accuracy"] > 0.75
+    accuracy = (metrics["disc_expert_accuracy"] + metrics["disc_replay_accuracy"]) / 2
+    # Delayed, the first D steps of every episode show the same s_0 whoever acts: less to tell apart.
+    if view == "augmented":
+        assert metrics["disc_expert_accuracy"] > 0.75 and metrics["disc_replay_accuracy"] > 0.75
+    assert accuracy > (0.75 if view == "augmented" else 0.65), metrics
     r_e, r_p = disc.reward(*inputs(expert.sample(512))), disc.reward(*inputs(random.sample(512)))
     assert torch.isfinite(r_e).all() and torch.isfinite(r_p).all() and r_e.mean() > r_p.mean() + 0.5
 
