@@ -33,5 +33,8 @@ bench-train: setup
 	test -x bench/.venv-sb3/bin/python || (python3 -m venv bench/.venv-sb3 && bench/.venv-sb3/bin/pip install --quiet "$(TORCH)" && bench/.venv-sb3/bin/pip install --quiet stable-baselines3 "gymnasium[mujoco]")
 	$(PY) bench/train_speed.py --sb3-python bench/.venv-sb3/bin/python --out results/bench-train-speed.json
 
+bench-update: setup
+	$(PY) bench/idrl_update.py --out results/bench-idrl-update.json
+
 bench-collect: setup
 	$(PY) bench/collect.py --out results/bench-collect.json

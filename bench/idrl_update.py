@@ -1,0 +1,164 @@
+"""Where one IDRL update spends its time, and whether bfloat16 autocast or torch.compile pays.
+
+Times, on Hopper-v4 with delay 5 (a small random-policy dataset: the data do not change the cost),
+the parts of `IDRLAgent._update` called one by one (the discriminator step with its log pi terms;
+the n-step window batch; the AD-SAC step, whose rewards for 3 x 256 rows the frozen discriminator
+computes), the whole update in float32 and under bf16 autocast, and an actor-loss step (the actor
+and both critics forward and backward) eager against `torch.compile`d, in float32 and bf16. Each
+figure is the median of `--repeats` timed blocks of `--n` calls, interleaved so that a change of the
+machine's load hits all alike; the load average is recorded.
+
+    python bench/idrl_update.py --out results/bench-idrl-update.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--out", type=Path, default=Path("results/bench-idrl-update.json"))
+    parser.add_argument("--n", type=int, default=50)
+    parser.add_argument("--repeats", type=int, default=5)
+    args = parser.parse_args()
+
+    import numpy as np
+    import torch
+
+    from idrl.data.collect import CollectConfig, collect
+    from idrl.data.loader import choose_episodes, load_dataset
+    from idrl.data.samplers import AugmentedSampler
+    from idrl.delay import augmented_space
+    from idrl.envs import task_spaces
+    from idrl.experts.teacher import actor_spec
+    from idrl.provenance import bench_record, git_commit
+    from idrl.train.adsac import ADSACConfig
+    from idrl.train.idrl_trainer import IDRLAgent, IDRLConfig
+
+    torch.set_num_threads(1)
+    torch.manual_seed(0)
+    commit = git_commit()
+    tmp = tempfile.mkdtemp(prefix="idrl-bench-update-")
+    os.environ["MINARI_DATASETS_PATH"] = tmp
+    path = collect(CollectConfig(env_id="Hopper-v4", delay=5, n_episodes=20, policy="random"), progress=False)
+    data = load_dataset(path)
+    obs_space, act_space = task_spaces("Hopper-v4")
+    x_dim = augmented_space(obs_space, act_space, 5).shape[0]
+    spec = actor_spec(
+        "idrl", "Hopper-v4", 5, "augmented", x_dim, 3, (256, 256), act_space.low, act_space.high
+    )
+    rng = np.random.default_rng(0)
+
+    def agent(bf16: bool) -> IDRLAgent:
+        config = IDRLConfig(dataset=str(path), adsac=ADSACConfig(learning_starts=0), bf16=bf16)
+        expert = AugmentedSampler(data, episodes=choose_episodes(data.num_episodes, None, 0), seed=0)
+        a = IDRLAgent(config, expert, spec, 11, torch.device("cpu"))
+        for i in range(5000):
+            a.replay.add(x=rng.standard_normal(x_dim), x_tau=rng.standard_normal(11), action=rng.uniform(-1, 1, 3),
+                         next_x=rng.standard_normal(x_dim), next_x_tau=rng.standard_normal(11), end=i % 500 == 499)  # fmt: skip
+        return a
+
+    fp32, bf16 = agent(False), agent(True)
+    cfg = fp32.config.adsac
+
+    def disc_step(a: IDRLAgent) -> None:
+        x_e, a_e, f_e = a._expert_batch(cfg.batch_size)
+        rows, _ = a.replay.windows(a.replay.sample_rows(cfg.batch_size, rng), 1)
+        x_p, a_p, f_p = rows["x"][:, 0], rows["action"][:, 0], rows["absorbing"][:, 0]
+        with torch.no_grad():
+            lp_e, lp_p = a._log_pi(x_e, a_e), a._log_pi(x_p, a_p)
+        a.disc.update((a._disc_x(x_e, f_e), a_e, lp_e), (a._disc_x(x_p, f_p), a_p, lp_p))
+
+    def windows(a: IDRLAgent) -> None:
+        a.replay.windows(a.replay.sample_rows(cfg.batch_size, rng), cfg.n_step)
+
+    batch, valid = fp32.replay.windows(fp32.replay.sample_rows(cfg.batch_size, rng), cfg.n_step)
+
+    def reward(x: torch.Tensor, act: torch.Tensor, absorbing: torch.Tensor) -> torch.Tensor:
+        return fp32.disc.reward(fp32._disc_x(x, absorbing), act, fp32._log_pi(x, act))
+
+    step = [0]
+
+    def adsac_step(a: IDRLAgent) -> None:
+        step[0] += 1
+        a.adsac.update(batch, valid, reward, step[0], rng)
+
+    def whole(a: IDRLAgent) -> Callable[[], None]:
+        return lambda: (step.__setitem__(0, step[0] + 1), a.update(step[0], rng))
+
+    # The actor-loss step, eager and compiled
+    actor, critic = fp32.adsac.actor, fp32.adsac.critic
+    opt = torch.optim.Adam(actor.parameters(), fused=True)
+    x, x_tau = batch["x"][:, 0], torch.cat([batch["x_tau"][:, 0], batch["absorbing"][:, :1]], -1)
+
+    def actor_loss(x: torch.Tensor, x_tau: torch.Tensor) -> torch.Tensor:
+        a, log_prob = actor.sample(x)
+        return (0.1 * log_prob - torch.min(*critic(x_tau, a))).mean()
+
+    def actor_step(loss_fn: Callable, autocast: bool) -> Callable[[], None]:
+        def run() -> None:
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=autocast):
+                loss = loss_fn(x, x_tau).float()
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+
+        return run
+
+    compiled = torch.compile(actor_loss)
+    started = time.perf_counter()
+    for autocast in (False, True):
+        for _ in range(3):
+            actor_step(compiled, autocast)()
+    compile_s = time.perf_counter() - started
+
+    cases: dict[str, Callable[[], None]] = {
+        "discriminator step (with its log pi terms)": lambda: disc_step(fp32),
+        "n-step window batch (3 x 256 rows)": lambda: windows(fp32),
+        "AD-SAC step (with the rewards of 3 x 256 rows)": lambda: adsac_step(fp32),
+        "whole update, float32": whole(fp32),
+        "whole update, bf16 autocast": whole(bf16),
+        "actor-loss step, eager float32": actor_step(actor_loss, False),
+        "actor-loss step, torch.compile float32": actor_step(compiled, False),
+        "actor-loss step, eager bf16": actor_step(actor_loss, True),
+        "actor-loss step, torch.compile bf16": actor_step(compiled, True),
+    }
+    for fn in cases.values():  # warm up
+        for _ in range(3):
+            fn()
+    times: dict[str, list[float]] = {name: [] for name in cases}
+    for _ in range(args.repeats):
+        for name, fn in cases.items():
+            t = time.perf_counter()
+            for _ in range(args.n):
+                fn()
+            times[name].append((time.perf_counter() - t) / args.n)
+    rows = [{"part": name, "ms_per_call": 1000 * statistics.median(ts)} for name, ts in times.items()]
+    result = {**bench_record("idrl-update", commit, 1), "n": args.n, "repeats": args.repeats,
+              "torch_compile_warmup_s": compile_s, "rows": rows}  # fmt: skip
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    lines = [
+        "# One IDRL update, part by part", "",
+        f"Written by `bench/idrl_update.py` from `{result['command']}` at commit `{commit}`.",
+        f"Hardware: {result['hardware']['cpu']}, {result['hardware']['cores']} cores; torch threads 1; load average "
+        f"at the end {result['load_average_at_end'][0]:.2f} (other runs shared the machine: compare rows, not runs).",
+        f"Hopper-v4, delay 5, batch 256, 256-256 networks; median of {args.repeats} interleaved blocks of {args.n} calls.",
+        f"torch.compile's first calls (both precisions, 3 each) took {compile_s:.1f} s.", "",
+        "| part | ms per call |", "|---|---:|",
+    ]  # fmt: skip
+    lines += [f"| {r['part']} | {r['ms_per_call']:.2f} |" for r in rows]
+    args.out.with_suffix(".md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
