@@ -6,7 +6,7 @@ PY := $(VENV)/bin/python
 TORCH ?= torch==2.13.0
 DEMO_ROOT ?= runs/demo-datasets
 
-.PHONY: setup demo test bench-loader bench-train bench-collect
+.PHONY: setup demo test bench-loader bench-train bench-update bench-collect
 
 setup: $(VENV)/.installed
 
