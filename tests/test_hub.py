@@ -116,6 +116,9 @@ def test_push_pull_round_trip(capsys, hub: HubServer, dataset: Path, tmp_path: P
     assert meta[0] == meta[1]  # the same metadata, byte for byte
     assert "already here" in cli(capsys, "hub", "pull", f"{REPO}/{rest}", "--root", str(pulled_root))[1]
 
+    whole_repo = load_dataset(f"hf://{REPO}", root=tmp_path / "via-hf")  # ORG/NAME holding one dataset
+    assert content_checksum(whole_repo) == content_checksum(original)
+
     os.environ["MINARI_DATASETS_PATH"] = str(pulled_root)  # restored by the autouse fixture
     import minari
 
