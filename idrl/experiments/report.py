@@ -163,6 +163,9 @@ def curves(results_dir: Path, figures_dir: Path) -> list[Path]:
                     va="bottom",
                     xycoords=("axes fraction", "data"),
                 )
+        lengths = [line.get_xdata()[-1] for line in ax.get_lines() if len(line.get_xdata()) > 2]
+        if lengths and max(lengths) > 5 * min(lengths):  # AIRL's 10x budget beside the others
+            ax.set_xscale("log")
         ax.set(xlabel="environment steps", ylabel="validation return (10 episodes)",
                title=f"{env_id}, delay {delay}, {n_traj} demonstrations")  # fmt: skip
         ax.legend(fontsize=7, loc="best")
