@@ -70,7 +70,7 @@ def main() -> None:
 
     from idrl.data.collect import CollectConfig, collect
     from idrl.data.loader import load_dataset
-    from idrl.provenance import bench_record, git_commit
+    from idrl.provenance import bench_header, bench_record, git_commit
 
     torch.set_num_threads(1)
     runs = []
@@ -107,10 +107,8 @@ def main() -> None:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
     lines = [
-        "# Collection benchmark", "",
-        f"Written by `bench/collect.py` from `{result['command']}` at commit `{result['git_commit']}`.",
-        f"Hardware: {result['hardware']['cpu']}, {result['hardware']['cores']} cores; load average at the end "
-        f"{result['load_average_at_end'][0]:.2f} (other runs shared the machine). Policy: {kind}; {ENV}, delay {DELAY}.", "",
+        *bench_header("Collection benchmark", result),
+        f"Policy: {kind}; {ENV}, delay {DELAY}.", "",
         "| method | processes | steps/s | projected minutes for 1,000 x 1,000 steps |", "|---|---:|---:|---:|",
     ]  # fmt: skip
     for r in runs:

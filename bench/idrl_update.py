@@ -39,7 +39,7 @@ def main() -> None:
     from idrl.delay import augmented_space
     from idrl.envs import task_spaces
     from idrl.experts.teacher import actor_spec
-    from idrl.provenance import bench_record, git_commit
+    from idrl.provenance import bench_header, bench_record, git_commit
     from idrl.train.adsac import ADSACConfig
     from idrl.train.idrl_trainer import IDRLAgent, IDRLConfig
 
@@ -147,10 +147,8 @@ def main() -> None:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
     lines = [
-        "# One IDRL update, part by part", "",
-        f"Written by `bench/idrl_update.py` from `{result['command']}` at commit `{commit}`.",
-        f"Hardware: {result['hardware']['cpu']}, {result['hardware']['cores']} cores; torch threads 1; load average "
-        f"at the end {result['load_average_at_end'][0]:.2f} (other runs shared the machine: compare rows, not runs).",
+        *bench_header("One IDRL update, part by part", result),
+        "Compare rows, not runs: the rows were timed interleaved, under the same load.",
         f"Hopper-v4, delay 5, batch 256, 256-256 networks; median of {args.repeats} interleaved blocks of {args.n} calls.",
         f"torch.compile's first calls (both precisions, 3 each) took {compile_s:.1f} s.", "",
         "| part | ms per call |", "|---|---:|",

@@ -203,12 +203,11 @@ def main() -> None:
 
 def render(result: dict) -> str:
     """The Markdown summary of a result file (``--render FILE`` rebuilds it without rerunning)."""
-    d, hw = result["dataset"], result["hardware"]
+    from idrl.provenance import bench_header
+
+    d = result["dataset"]
     lines = [
-        "# Loader benchmark",
-        "",
-        f"Written by `bench/loader.py` from `{result['command']}` at commit `{result['git_commit']}`.",
-        f"Hardware: {hw['cpu']}, {hw['cores']} cores, {hw['memory_gib']} GiB; torch threads: {result['torch_threads']}.",
+        *bench_header("Loader benchmark", result),
         f"Dataset: {d['episodes']} episodes x {d['steps_per_episode']} steps, observation {d['obs_dim']}, "
         f"action {d['act_dim']}, delay {d['delay']}; raw arrays {d['raw_arrays_mb']:.1f} MiB; seed {result['seed']}.",
         "",

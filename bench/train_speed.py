@@ -72,7 +72,7 @@ def main() -> None:
 
     from idrl.data.collect import CollectConfig, collect
     from idrl.experts.teacher import TeacherConfig, train_teacher
-    from idrl.provenance import bench_record, git_commit
+    from idrl.provenance import bench_header, bench_record, git_commit
     from idrl.train.adsac import ADSACConfig
     from idrl.train.idrl_trainer import IDRLConfig, train_idrl
     from idrl.train.sac import SACConfig
@@ -123,10 +123,7 @@ def main() -> None:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
     lines = [
-        "# Training speed", "",
-        f"Written by `bench/train_speed.py` from `{result['command']}` at commit `{result['git_commit']}`.",
-        f"Hardware: {result['hardware']['cpu']}, {result['hardware']['cores']} cores; torch threads {args.threads}; "
-        f"load average at the end {result['load_average_at_end'][0]:.2f} (other runs shared the machine).",
+        *bench_header("Training speed", result),
         f"Hopper-v4 (IDRL: delay 5); {args.warmup} warm-up steps, then {args.steps} learning steps, one update each.", "",
         "| program | environment steps / s while learning |", "|---|---:|",
     ]  # fmt: skip

@@ -85,3 +85,21 @@ def bench_record(name: str, commit: str | None, torch_threads: int) -> dict[str,
         "software": software_versions(),
         "torch_threads": torch_threads,
     }
+
+
+def bench_header(title: str, result: dict[str, object]) -> list[str]:
+    """The first lines of every benchmark's Markdown summary: what wrote it, from which command and
+    commit, on which machine and under what load."""
+    hw = result["hardware"]
+    script = str(result["command"]).split()[1] if len(str(result["command"]).split()) > 1 else "?"
+    load = result.get("load_average_at_end")
+    loaded = (
+        f"; load average at the end {load[0]:.2f} (other runs may have shared the machine)" if load else ""
+    )
+    return [
+        f"# {title}",
+        "",
+        f"Written by `{script}` from `{result['command']}` at commit `{result['git_commit']}`.",
+        f"Hardware: {hw['cpu']}, {hw['cores']} cores, {hw.get('memory_gib', '?')} GiB; torch threads "
+        f"{result['torch_threads']}{loaded}.",
+    ]
