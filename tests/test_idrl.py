@@ -137,6 +137,19 @@ def test_without_the_auxiliary_it_is_sac_on_the_actors_input() -> None:
     assert plain.critic.q1[0].in_features == 6 + 1 + 1  # x, absorbing flag, action
 
 
+def test_a_run_older_than_a_config_field_resumes_while_the_field_keeps_its_default(
+    pendulum_dataset: str, tmp_path: Path
+) -> None:
+    run = tmp_path / "old"
+    train_idrl(tiny(pendulum_dataset, 300), run, progress=False)
+    saved = json.loads((run / "config.json").read_text())
+    del saved["algo"], saved["adsac"]["auxiliary"]  # as a run written before those fields existed
+    (run / "config.json").write_text(json.dumps(saved))
+    with pytest.raises(IdrlError, match="started with another config"):
+        train_idrl(tiny(pendulum_dataset, 400, algo="dac"), run, resume=True, progress=False)
+    assert train_idrl(tiny(pendulum_dataset, 400), run, resume=True, progress=False)["steps"] == 400
+
+
 @pytest.mark.parametrize("algo", ["idrl", "dac"])
 def test_resume_repeats_the_run_exactly(pendulum_dataset: str, tmp_path: Path, algo: str) -> None:
     train_idrl(tiny(pendulum_dataset, 600, algo=algo), tmp_path / "straight", progress=False)

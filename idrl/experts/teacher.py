@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import copy
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -106,7 +106,7 @@ def train_teacher(config: TeacherConfig, run_dir: Path, resume: bool = False, pr
         seed=config.seed, eval_every=config.eval_every, eval_episodes=config.eval_episodes,
         checkpoint_every=config.checkpoint_every,
     )  # fmt: skip
-    prepare_run_dir(run_dir, asdict(config), resume)
+    prepare_run_dir(run_dir, config, resume)
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
     observation_space, action_space = task_spaces(config.env_id)

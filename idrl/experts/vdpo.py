@@ -22,7 +22,7 @@ This implementation, and where it departs from the reference code (see docs/expe
 from __future__ import annotations
 
 import copy
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -151,7 +151,7 @@ def train_vdpo(config: VDPOConfig, run_dir: Path, resume: bool = False, progress
         seed=config.seed, eval_every=config.eval_every, eval_episodes=config.eval_episodes,
         checkpoint_every=config.checkpoint_every, log_every=config.update_every,
     )  # fmt: skip
-    prepare_run_dir(run_dir, asdict(config), resume)
+    prepare_run_dir(run_dir, config, resume)
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
     observation_space, action_space = task_spaces(config.env_id)

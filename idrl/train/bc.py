@@ -12,7 +12,7 @@ from __future__ import annotations
 import copy
 import json
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -69,7 +69,7 @@ def train_bc(config: BCConfig, run_dir: Path, resume: bool = False, progress: bo
     order = np.random.default_rng(config.seed).permutation(episodes)
     val_eps, train_eps = np.sort(order[:n_val]), np.sort(order[n_val:])
     run_dir = Path(run_dir)
-    prepare_run_dir(run_dir, {**asdict(config), "dataset_path": str(data.path)}, resume=False)
+    prepare_run_dir(run_dir, config, resume=False, dataset_path=str(data.path))
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
 

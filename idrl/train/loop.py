@@ -13,6 +13,7 @@ figures (expert cards) come from yet another seed set, so nothing reported was s
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from collections.abc import Callable
@@ -104,14 +105,47 @@ def default_run_dir(runs: str | Path, algo: str, dataset: str, n_traj: int | Non
     return Path(runs) / algo / name / f"n{n_traj or 'all'}-s{seed}"
 
 
-def prepare_run_dir(run_dir: Path, config_json: dict[str, Any], resume: bool) -> None:
-    """Refuse to clobber a run or to resume a different one; write config.json."""
+def config_defaults(cls: type) -> dict[str, Any]:
+    """A config dataclass's field defaults as JSON (nested configs as dicts); required fields absent."""
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        if f.default is not dataclasses.MISSING:
+            value = f.default
+        elif f.default_factory is not dataclasses.MISSING:
+            value = f.default_factory()
+        else:
+            continue
+        out[f.name] = dataclasses.asdict(value) if dataclasses.is_dataclass(value) else value
+    return json.loads(json.dumps(out))
+
+
+def _with_defaults(saved: dict[str, Any], defaults: dict[str, Any]) -> dict[str, Any]:
+    """`saved` with the fields it predates filled in from `defaults` (nested configs too)."""
+    out = dict(saved)
+    for key, value in defaults.items():
+        if key not in out:
+            out[key] = value
+        elif isinstance(value, dict) and isinstance(out[key], dict):
+            out[key] = _with_defaults(out[key], value)
+    return out
+
+
+def prepare_run_dir(run_dir: Path, config: Any, resume: bool, **extra: Any) -> None:
+    """Refuse to clobber a run or to resume a different one; write config.json (`config` and `extra`).
+
+    A run saved before a config field existed resumes as long as the field keeps its default value
+    (what the run had); only `steps` may differ otherwise.
+    """
     ckpt = run_dir / "checkpoint.pt"
-    config_json = json.loads(json.dumps(config_json))  # tuples as lists, as they come back from disk
+    config_json = json.loads(
+        json.dumps({**dataclasses.asdict(config), **extra})
+    )  # tuples as lists, as on disk
     if resume:
         if not ckpt.exists():
             raise IdrlError(f"nothing to resume in {run_dir}: no checkpoint.pt; drop --resume to start")
-        saved = json.loads((run_dir / "config.json").read_text())
+        saved = _with_defaults(
+            json.loads((run_dir / "config.json").read_text()), config_defaults(type(config))
+        )
         if {**saved, "steps": None} != {**config_json, "steps": None}:
             raise IdrlError(
                 f"{run_dir} was started with another config; resume with the same options (only --steps may change)"
@@ -227,8 +261,6 @@ def start_imitation(
 ) -> tuple[LoopConfig, Any]:
     """The shared start of a run from demonstrations: its loop, its folder with config.json (the full
     `config`, its steps resolved), torch threads and seed, and the K demonstrations it learns from."""
-    from dataclasses import asdict
-
     from idrl.data.loader import choose_episodes
 
     meta = data.meta
@@ -237,7 +269,7 @@ def start_imitation(
         steps=config.steps, seed=config.seed, eval_every=config.eval_every, eval_episodes=config.eval_episodes,
         checkpoint_every=config.checkpoint_every,
     )  # fmt: skip
-    prepare_run_dir(run_dir, {**asdict(config), "dataset_path": str(data.path)}, resume)
+    prepare_run_dir(run_dir, config, resume, dataset_path=str(data.path))
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
     return loop, choose_episodes(data.num_episodes, config.n_traj, seed=config.seed)
