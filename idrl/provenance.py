@@ -9,9 +9,13 @@ import subprocess
 import sys
 from pathlib import Path
 
+CODE_PATHS = (":/idrl", ":/cli", ":/bench", ":/pyproject.toml")  # from the top of the checkout
+
 
 def git_commit() -> str | None:
-    """The commit of the idrl checkout in use, with ``-dirty`` if its tracked files differ from it.
+    """The commit of the idrl checkout in use, with ``-dirty`` if its code differs from it (the
+    library, the command line, the benchmarks, pyproject.toml; run folders, results and docs that
+    change as runs go do not count).
 
     Call it when a run starts: the code that ran is the code of that moment.
     """
@@ -21,7 +25,7 @@ def git_commit() -> str | None:
             ["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, timeout=5
         )
         status = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
+            ["git", "status", "--porcelain", "--untracked-files=no", "--", *CODE_PATHS],
             cwd=here,
             capture_output=True,
             text=True,
