@@ -2,12 +2,13 @@
 
 `archive(run_dir, results_dir)` evaluates a finished run's final policy on the report seeds (never
 used for any choice during training) and copies what is needed to repeat and judge the run
-(config.json, result.json, metrics.jsonl, the policy) into ``results/runs/...``, with the evaluation
+(config.json, result.json, metrics.jsonl (gzipped when large), the policy) into ``results/runs/...``, with the evaluation
 in ``eval.json``. `render(results_dir)` builds docs/results.md from those files alone.
 """
 
 from __future__ import annotations
 
+import gzip
 import json
 import os
 import shutil
@@ -24,7 +25,9 @@ from idrl.fileutil import atomic_dir
 from idrl.policy import load_policy
 from idrl.provenance import git_commit, hardware
 
-FILES = ("config.json", "result.json", "metrics.jsonl")
+FILES = ("config.json", "result.json")
+METRICS = "metrics.jsonl"
+GZIP_ABOVE = 1_000_000  # bytes: a larger metrics.jsonl is filed gzipped (AIRL logs ~100k short episodes)
 
 
 def archive(run_dir: Path, results_dir: Path) -> Path:
@@ -47,6 +50,12 @@ def archive(run_dir: Path, results_dir: Path) -> Path:
     with atomic_dir(target, replace=True) as tmp:
         for name in FILES:
             shutil.copy2(run_dir / name, tmp / name)
+        metrics = run_dir / METRICS
+        if metrics.stat().st_size > GZIP_ABOVE:
+            with open(metrics, "rb") as src, gzip.open(tmp / f"{METRICS}.gz", "wb") as dst:
+                shutil.copyfileobj(src, dst)
+        else:
+            shutil.copy2(metrics, tmp / METRICS)
         for folder in ("policy", "best"):
             if (run_dir / folder).is_dir():
                 shutil.copytree(run_dir / folder, tmp / folder)
@@ -112,8 +121,12 @@ def _groups(results_dir: Path) -> dict[tuple, list[dict]]:
 
 
 def _curve(folder: Path) -> tuple[np.ndarray, np.ndarray]:
-    """(steps, validation return) of one run, from its metrics.jsonl."""
-    rows = [json.loads(line) for line in (folder / "metrics.jsonl").read_text().splitlines()]
+    """(steps, validation return) of one run, from its metrics.jsonl (or metrics.jsonl.gz)."""
+    packed = folder / f"{METRICS}.gz"
+    text = (
+        gzip.decompress(packed.read_bytes()).decode() if packed.exists() else (folder / METRICS).read_text()
+    )
+    rows = [json.loads(line) for line in text.splitlines()]
     points = [(r["step"], r["eval/return"]) for r in rows if "eval/return" in r]
     return np.array([p[0] for p in points]), np.array([p[1] for p in points])
 
