@@ -95,3 +95,31 @@ def test_bad_specs_are_refused(capsys, tmp_path: Path) -> None:
     refused(capsys, "sweep", str(bad), match="unknown algos gail")
     code = main(["sweep", str(write_spec(tmp_path)), "--dry-run"])
     assert code == 0 and "# 4 cells:" in capsys.readouterr().out
+
+
+def test_ctrl_c_stops_a_live_sweep_and_the_next_one_resumes(tmp_path: Path) -> None:
+    """A real `idrl sweep` process, interrupted once its cell has checkpointed, exits 130; run again, it
+    resumes the cell from that checkpoint and files it."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    path = write_spec(tmp_path, delays=[2], algos=["idrl"], steps=600)
+    spec = SweepSpec.load(path)
+    cell = cells(spec)[0]
+    folder = default_run_dir(spec.runs, cell.algo, cell.dataset, cell.demos, cell.seed)
+    cmd = [sys.executable, "-m", "idrl_cli.main", "sweep", str(path), "--workers", "1", "--quiet"]
+    proc = subprocess.Popen(cmd, env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)  # fmt: skip
+    deadline = time.time() + 120
+    while not (folder / "checkpoint.pt").exists():
+        assert time.time() < deadline and proc.poll() is None, proc.communicate()
+        time.sleep(0.1)
+    os.killpg(proc.pid, signal.SIGINT)  # as Ctrl-C does: the whole process group
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "Traceback" not in err, err
+    assert not (folder / "result.json").exists()
+    report = sweep(spec, progress=False)
+    assert report.done == [cell.name] and json.loads((folder / "result.json").read_text())["steps"] == 600
