@@ -37,6 +37,7 @@ from idrl.experts.teacher import actor_spec
 from idrl.nets import SquashedGaussianActor
 from idrl.policy import ActorPolicy, PolicySpec, load_policy
 from idrl.train.loop import LoopConfig, prepare_run_dir, run_loop
+from idrl.train.updates import gradient_step
 
 
 @dataclass(frozen=True)
@@ -114,9 +115,7 @@ class VDPOAgent:
             kl = gaussian_kl(mean, log_std, mean_t, log_std_t).mean()
             belief = ((self.belief_head(features) - target) ** 2).mean()
             loss = kl + cfg.belief_weight * belief
-            self.opt.zero_grad()
-            loss.backward()
-            self.opt.step()
+            gradient_step(self.opt, loss)
         return {"kl": kl.item(), "belief_mse": belief.item()}
 
     def policy(self) -> ActorPolicy:

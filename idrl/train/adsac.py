@@ -18,6 +18,7 @@ from torch import nn
 
 from idrl.nets import SquashedGaussianActor, TwinQ
 from idrl.train.sac import SACConfig
+from idrl.train.updates import gradient_step, polyak
 
 
 @dataclass(frozen=True)
@@ -209,9 +210,7 @@ class ADSAC(nn.Module):
             if cfg.auxiliary:
                 metrics.update(alpha_tau=self.log_alpha_tau.exp().item())
 
-        with torch.no_grad():
-            for p, p_targ in zip(self.critic.parameters(), self.critic_target.parameters(), strict=True):
-                p_targ.lerp_(p, cfg.tau)
+        polyak(self.critic_target, self.critic, cfg.tau)
         return metrics
 
     def _critic_input(self, x_tau: torch.Tensor, absorbing: torch.Tensor) -> torch.Tensor:
@@ -219,10 +218,7 @@ class ADSAC(nn.Module):
         return torch.cat([x_tau, absorbing[:, None]], dim=-1) if self.config.absorbing else x_tau
 
     def _step(self, name: str, loss: torch.Tensor) -> None:
-        opt = self.opts[name]
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
+        gradient_step(self.opts[name], loss)
 
     def optim_state(self) -> dict[str, object]:
         return {k: opt.state_dict() for k, opt in self.opts.items()}

@@ -31,6 +31,7 @@ from idrl.provenance import git_commit, hardware, software_versions
 from idrl.train.evaluate import evaluate
 from idrl.train.logger import RunLogger
 from idrl.train.loop import VALIDATION_SEED, prepare_run_dir
+from idrl.train.updates import gradient_step
 
 
 @dataclass(frozen=True)
@@ -120,9 +121,7 @@ def train_bc(config: BCConfig, run_dir: Path, resume: bool = False, progress: bo
         while updates < config.max_updates and since_best < config.patience:
             interrupt.check()
             loss = loss_of(train.sample(config.batch_size))
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
+            gradient_step(opt, loss)
             updates += 1
             bar.update()
             if updates % config.check_every == 0:

@@ -9,6 +9,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from idrl.nets import mlp
+from idrl.train.updates import gradient_step
 
 
 @dataclass(frozen=True)
@@ -92,9 +93,7 @@ class Discriminator(nn.Module):
             (grad,) = torch.autograd.grad(self.net(z).sum(), z, create_graph=True)
             penalty = ((grad.norm(dim=-1) - 1) ** 2).mean()
         loss = bce + cfg.grad_penalty * penalty - cfg.entropy_weight * entropy
-        self.opt.zero_grad()
-        loss.backward()
-        self.opt.step()
+        gradient_step(self.opt, loss)
         return {
             "disc_loss": bce.item(),
             "disc_grad_penalty": penalty.item(),

@@ -16,6 +16,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from idrl.nets import SquashedGaussianActor, TwinQ
+from idrl.train.updates import gradient_step, polyak
 
 
 @dataclass(frozen=True)
@@ -86,9 +87,7 @@ class SAC(nn.Module):
             target = batch["reward"] + (1 - batch["done"]) * batch["discount"] * soft_value
         q1, q2 = self.critic(batch["obs"], batch["action"])
         critic_loss = F.mse_loss(q1, target) + F.mse_loss(q2, target)
-        self.critic_opt.zero_grad()
-        critic_loss.backward()
-        self.critic_opt.step()
+        gradient_step(self.critic_opt, critic_loss)
         metrics = {"critic_loss": critic_loss.item(), "q": q1.mean().item()}
 
         if step % cfg.policy_frequency == 0:
@@ -97,21 +96,15 @@ class SAC(nn.Module):
                 action, log_prob = self.actor.sample(batch["obs"])
                 q1_pi, q2_pi = self.critic(batch["obs"], action)
                 actor_loss = (self.alpha * log_prob - torch.min(q1_pi, q2_pi)).mean()
-                self.actor_opt.zero_grad()
-                actor_loss.backward()
-                self.actor_opt.step()
+                gradient_step(self.actor_opt, actor_loss)
                 alpha_loss = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()
-                self.alpha_opt.zero_grad()
-                alpha_loss.backward()
-                self.alpha_opt.step()
+                gradient_step(self.alpha_opt, alpha_loss)
             self.critic.requires_grad_(True)
             metrics.update(
                 actor_loss=actor_loss.item(), alpha=self.alpha.item(), entropy=-log_prob.mean().item()
             )
 
-        with torch.no_grad():
-            for p, p_targ in zip(self.critic.parameters(), self.critic_target.parameters(), strict=True):
-                p_targ.lerp_(p, cfg.tau)
+        polyak(self.critic_target, self.critic, cfg.tau)
         return metrics
 
     def optim_state(self) -> dict[str, object]:

@@ -1,0 +1,20 @@
+"""The two small pieces every learner's update shares: one gradient step, and Polyak averaging."""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+
+def gradient_step(opt: torch.optim.Optimizer, loss: torch.Tensor) -> None:
+    """Zero the gradients, backpropagate `loss`, step `opt`."""
+    opt.zero_grad()
+    loss.backward()
+    opt.step()
+
+
+@torch.no_grad()
+def polyak(target: nn.Module, source: nn.Module, tau: float) -> None:
+    """target <- (1 - tau) target + tau source, parameter by parameter (the critics' slow copies)."""
+    for p, p_targ in zip(source.parameters(), target.parameters(), strict=True):
+        p_targ.lerp_(p, tau)
