@@ -137,9 +137,7 @@ def run_cell(spec: SweepSpec, cell: Cell) -> str:
             from idrl.train.discriminator import DiscriminatorConfig
             from idrl.train.ppo import PPOConfig
 
-            extra = dict(spec.airl)
-            nested = {"ppo": PPOConfig, "disc": DiscriminatorConfig}
-            extra.update({k: cls(**_tuples(extra[k])) for k, cls in nested.items() if k in extra})
+            extra = _overrides(spec.airl, {"ppo": PPOConfig, "disc": DiscriminatorConfig})
             config = AIRLConfig(
                 dataset=cell.dataset, n_traj=cell.demos, seed=cell.seed, steps=spec.steps, **extra
             )
@@ -156,13 +154,18 @@ def run_cell(spec: SweepSpec, cell: Cell) -> str:
             from idrl.train.discriminator import DiscriminatorConfig
             from idrl.train.idrl_trainer import IDRLConfig, train_idrl
 
-            extra = dict(spec.idrl)
-            nested = {"adsac": ADSACConfig, "disc": DiscriminatorConfig}
-            extra.update({k: cls(**_tuples(extra[k])) for k, cls in nested.items() if k in extra})
+            extra = _overrides(spec.idrl, {"adsac": ADSACConfig, "disc": DiscriminatorConfig})
             config = IDRLConfig(dataset=cell.dataset, algo=cell.algo, n_traj=cell.demos, seed=cell.seed,
                                 steps=spec.steps, **extra)  # fmt: skip
             train_idrl(config, folder, resume=(folder / "checkpoint.pt").exists(), progress=False)
     return str(archive(folder, Path(spec.results)))
+
+
+def _overrides(fields: dict[str, Any], nested: dict[str, type]) -> dict[str, Any]:
+    """A spec's config fields for one trainer, its nested configs (`nested`: field -> class) built."""
+    out = dict(fields)
+    out.update({k: cls(**_tuples(out[k])) for k, cls in nested.items() if k in out})
+    return out
 
 
 def _tuples(fields: dict[str, Any]) -> dict[str, Any]:

@@ -17,7 +17,7 @@ from pathlib import Path
 from huggingface_hub import CommitOperationAdd
 
 from idrl.errors import IdrlError
-from idrl.experts.zoo import CARD_FILE, ZOO
+from idrl.experts.zoo import CARD_FILE, ZOO, list_experts
 from idrl.fileutil import atomic_dir
 from idrl.hub.cards import expert_card
 from idrl.hub.client import (
@@ -48,7 +48,7 @@ def _expert_folder(expert: str | Path) -> Path:
         folder = ZOO / str(expert)
     missing = [f for f in EXPERT_FILES if not (folder / f).is_file()]
     if missing:
-        shipped = ", ".join(sorted(p.name for p in ZOO.iterdir() if (p / CARD_FILE).is_file()))
+        shipped = ", ".join(e.path.name for e in list_experts())
         raise IdrlError(
             f"{expert} is not an expert folder (missing {', '.join(missing)}): give a shipped expert ({shipped}) "
             "or a folder written by `idrl expert ship`"

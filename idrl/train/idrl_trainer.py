@@ -138,9 +138,10 @@ class IDRLAgent:
             return self.adsac.actor.sample(x)[0][0].cpu().numpy()
 
     def observe(self, obs, action, reward, next_obs, terminated, truncated, info) -> None:
-        x_tau = self.line.augmented()
-        self.line.push(action, info["state"])
-        tau = {"x_tau": x_tau} if self.auxiliary else {}  # without the auxiliary: no x^tau columns
+        tau = {}  # without the auxiliary: no x^tau columns, no delay line to keep
+        if self.auxiliary:
+            tau["x_tau"] = self.line.augmented()
+            self.line.push(action, info["state"])
         if terminated and self.absorbing:  # into the absorbing state, which then loops on itself
             self.replay.add(x=obs, action=action, next_absorbing=1.0, **tau)
             self.replay.add(absorbing=1.0, next_absorbing=1.0, end=True)
