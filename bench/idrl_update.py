@@ -70,26 +70,18 @@ def main() -> None:
     cfg = fp32.config.adsac
 
     def disc_step(a: IDRLAgent) -> None:
-        x_e, a_e, f_e = a._expert_batch(cfg.batch_size)
-        rows, _ = a.replay.windows(a.replay.sample_rows(cfg.batch_size, rng), 1)
-        x_p, a_p, f_p = rows["x"][:, 0], rows["action"][:, 0], rows["absorbing"][:, 0]
-        with torch.no_grad():
-            lp_e, lp_p = a._log_pi(x_e, a_e), a._log_pi(x_p, a_p)
-        a.disc.update((a._disc_x(x_e, f_e), a_e, lp_e), (a._disc_x(x_p, f_p), a_p, lp_p))
+        a.discriminator_step(rng)
 
     def windows(a: IDRLAgent) -> None:
         a.replay.windows(a.replay.sample_rows(cfg.batch_size, rng), cfg.n_step)
 
     batch, valid = fp32.replay.windows(fp32.replay.sample_rows(cfg.batch_size, rng), cfg.n_step)
 
-    def reward(x: torch.Tensor, act: torch.Tensor, absorbing: torch.Tensor) -> torch.Tensor:
-        return fp32.disc.reward(fp32._disc_x(x, absorbing), act, fp32._log_pi(x, act))
-
     step = [0]
 
     def adsac_step(a: IDRLAgent) -> None:
         step[0] += 1
-        a.adsac.update(batch, valid, reward, step[0], rng)
+        a.adsac.update(batch, valid, fp32.reward, step[0], rng)
 
     def whole(a: IDRLAgent) -> Callable[[], None]:
         return lambda: (step.__setitem__(0, step[0] + 1), a.update(step[0], rng))

@@ -114,6 +114,54 @@ def test_terminations_lead_into_the_absorbing_state(tmp_path: Path) -> None:
     assert np.all(state["terminated"].numpy() == 0)  # with absorbing states nothing is terminal
 
 
+@pytest.mark.parametrize("absorbing_log_pi", ["zero", "policy"])
+def test_absorbing_rows_take_log_pi_zero_in_the_airl_form(absorbing_log_pi: str) -> None:
+    """Expert and agent both take the absorbing state's zero action surely: log pi = 0 there, so the
+    absorbing logit and reward do not depend on the actor's density at an input it never acts on."""
+    from idrl.data.collect import CollectConfig, collect
+    from idrl.data.loader import choose_episodes
+    from idrl.train.idrl_trainer import make_agent
+
+    data = load_dataset(collect(CollectConfig(n_episodes=3, policy="random", delay=2), progress=False))
+    disc = replace(TINY_DISC, absorbing_log_pi=absorbing_log_pi)
+    config = replace(tiny(str(data.path), 100), disc=disc)
+    agent = make_agent(config, data, choose_episodes(data.num_episodes, None), torch.device("cpu"))
+    x, a = torch.zeros(4, agent.spec.obs_dim), torch.zeros(4, 1)
+    flag = torch.tensor([1.0, 0.0, 1.0, 0.0])
+    actor = agent.adsac.actor.log_prob(x, a)
+    log_pi = agent._log_pi(x, a, flag)
+    if absorbing_log_pi == "zero":
+        assert torch.equal(log_pi, torch.where(flag > 0, 0.0, actor))
+    else:
+        assert torch.equal(log_pi, actor)
+    before = agent.reward(x, a, flag)
+    with torch.no_grad():
+        agent.adsac.actor.trunk[-1].bias.add_(0.7)  # another actor, same discriminator
+    after = agent.reward(x, a, flag)
+    absorbing_same = torch.equal(before[flag > 0], after[flag > 0])
+    assert absorbing_same == (absorbing_log_pi == "zero") and not torch.equal(
+        before[flag == 0], after[flag == 0]
+    )
+    with pytest.raises(IdrlError, match="absorbing_log_pi must be zero or policy"):
+        DiscriminatorConfig(absorbing_log_pi="one")
+
+
+def test_a_run_older_than_absorbing_log_pi_is_not_resumed_with_the_new_rule(
+    pendulum_dataset: str, tmp_path: Path
+) -> None:
+    """A config saved before `disc.absorbing_log_pi` existed had the actor's log pi there ("policy"):
+    resuming it under today's default would mix two algorithms in one run."""
+    run = tmp_path / "old"
+    train_idrl(tiny(pendulum_dataset, 300), run, progress=False)
+    saved = json.loads((run / "config.json").read_text())
+    del saved["disc"]["absorbing_log_pi"]
+    (run / "config.json").write_text(json.dumps(saved))
+    with pytest.raises(IdrlError, match="started with another config"):
+        train_idrl(tiny(pendulum_dataset, 400), run, resume=True, progress=False)
+    old_rule = replace(tiny(pendulum_dataset, 400), disc=replace(TINY_DISC, absorbing_log_pi="policy"))
+    assert train_idrl(old_rule, run, resume=True, progress=False)["steps"] == 400
+
+
 @pytest.mark.parametrize(
     "algo, observation, x_dim",
     [("idrl", "augmented", 3 + 3 * 1), ("idrl-noaux", "augmented", 6), ("dac", "delayed", 3)],

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
+from idrl.errors import IdrlError
 from idrl.nets import mlp
 from idrl.train.updates import gradient_step
 
@@ -15,6 +17,8 @@ from idrl.train.updates import gradient_step
 @dataclass(frozen=True)
 class DiscriminatorConfig:
     """DAC's discriminator (256-tanh-256-tanh-1) with the paper's options."""
+
+    PREDATED: ClassVar[dict[str, object]] = {"absorbing_log_pi": "policy"}  # what older runs had
 
     hidden: tuple[int, ...] = (256, 256)
     lr: float = 3e-4
@@ -25,10 +29,22 @@ class DiscriminatorConfig:
     # AIRL form off-policy: log pi of old replay actions under today's policy can reach -1e3 and blow
     # the logits up (seen on InvertedPendulum). Clamped to +-log_pi_clamp: our stabilisation.
     log_pi_clamp: float = 10.0
+    # log pi on DAC's absorbing rows in the AIRL form. "zero": expert and agent alike take the absorbing
+    # state's zero action with probability 1, so log pi = 0 there (our choice; the paper is silent).
+    # "policy": the actor's density of the zero action at the absorbing input, where the actor never
+    # acts; very negative, so clamped it raised the absorbing logit by up to log_pi_clamp and falling
+    # paid more than balancing (InvertedPendulum D=10, docs/idrl.md).
+    absorbing_log_pi: str = "zero"
     # AIRL's shaping (Fu et al.): R(x, a, x') = g(x, a) + gamma (1 - done) h(x') - h(x), h an MLP with
     # these hidden sizes; None: R = g(x, a), as DAC and IDRL use it
     shaping: tuple[int, ...] | None = None
     gamma: float = 0.99
+
+    def __post_init__(self) -> None:
+        if self.form not in ("airl", "logit"):
+            raise IdrlError(f"disc.form must be airl or logit, got {self.form!r}")
+        if self.absorbing_log_pi not in ("zero", "policy"):
+            raise IdrlError(f"disc.absorbing_log_pi must be zero or policy, got {self.absorbing_log_pi!r}")
 
 
 class Discriminator(nn.Module):

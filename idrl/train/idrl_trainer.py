@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from idrl.data.loader import load_dataset
+from idrl.data.loader import DelayedDataset, load_dataset
 from idrl.data.samplers import AugmentedBatch, AugmentedSampler, DelayedSampler
 from idrl.delay import DelayLine, augmented_space, check_delay
 from idrl.envs import TASKS, task_spaces
@@ -109,8 +109,15 @@ class IDRLAgent:
         self.line = DelayLine(tau)  # x^tau from the true states the simulator reports
         self._pre = np.zeros((tau, act_dim), np.float32)
 
-    def _log_pi(self, x: torch.Tensor, a: torch.Tensor) -> torch.Tensor | None:
-        return self.adsac.actor.log_prob(x, a) if self.disc.config.form == "airl" else None
+    def _log_pi(self, x: torch.Tensor, a: torch.Tensor, absorbing: torch.Tensor) -> torch.Tensor | None:
+        """log pi^D(a|x) for the AIRL form's logit (None in the logit form); 0 on absorbing rows unless
+        `disc.absorbing_log_pi` is "policy" (see DiscriminatorConfig)."""
+        if self.disc.config.form != "airl":
+            return None
+        log_pi = self.adsac.actor.log_prob(x, a)
+        if self.disc.config.absorbing_log_pi == "zero":
+            log_pi = log_pi.masked_fill(absorbing > 0, 0.0)
+        return log_pi
 
     def _disc_x(self, x: torch.Tensor, absorbing: torch.Tensor) -> torch.Tensor:
         return torch.cat([x, absorbing[:, None]], dim=-1) if self.absorbing else x
@@ -166,23 +173,28 @@ class IDRLAgent:
 
     def _update(self, step: int, rng: np.random.Generator) -> dict[str, float]:
         cfg = self.config.adsac
-        x_e, a_e, flag_e = self._expert_batch(cfg.batch_size)
-        rows, _ = self.replay.windows(self.replay.sample_rows(cfg.batch_size, rng), 1, self.device)
-        x_p, a_p, flag_p = rows["x"][:, 0], rows["action"][:, 0], rows["absorbing"][:, 0]
-        with torch.no_grad():
-            lp_e, lp_p = self._log_pi(x_e, a_e), self._log_pi(x_p, a_p)
-        metrics = self.disc.update(
-            (self._disc_x(x_e, flag_e), a_e, lp_e), (self._disc_x(x_p, flag_p), a_p, lp_p)
-        )
-
-        def reward(x: torch.Tensor, a: torch.Tensor, absorbing: torch.Tensor) -> torch.Tensor:
-            return self.disc.reward(self._disc_x(x, absorbing), a, self._log_pi(x, a))
-
+        metrics = self.discriminator_step(rng)
         batch, valid = self.replay.windows(
             self.replay.sample_rows(cfg.batch_size, rng), cfg.n_step, self.device
         )
-        metrics.update(self.adsac.update(batch, valid, reward, step, rng))
+        metrics.update(self.adsac.update(batch, valid, self.reward, step, rng))
         return metrics
+
+    def discriminator_step(self, rng: np.random.Generator) -> dict[str, float]:
+        """One discriminator step: an expert batch against a replay batch, log pi from the actor now."""
+        batch_size = self.config.adsac.batch_size
+        x_e, a_e, flag_e = self._expert_batch(batch_size)
+        rows, _ = self.replay.windows(self.replay.sample_rows(batch_size, rng), 1, self.device)
+        x_p, a_p, flag_p = rows["x"][:, 0], rows["action"][:, 0], rows["absorbing"][:, 0]
+        with torch.no_grad():
+            lp_e, lp_p = self._log_pi(x_e, a_e, flag_e), self._log_pi(x_p, a_p, flag_p)
+        return self.disc.update(
+            (self._disc_x(x_e, flag_e), a_e, lp_e), (self._disc_x(x_p, flag_p), a_p, lp_p)
+        )
+
+    def reward(self, x: torch.Tensor, action: torch.Tensor, absorbing: torch.Tensor) -> torch.Tensor:
+        """The frozen discriminator's reward of replay rows (x^D, a, absorbing flag), as AD-SAC asks."""
+        return self.disc.reward(self._disc_x(x, absorbing), action, self._log_pi(x, action, absorbing))
 
     def policy(self) -> ActorPolicy:
         return ActorPolicy(self.spec, copy.deepcopy(self.adsac.actor).cpu())
@@ -217,6 +229,35 @@ def resolve_device(name: str) -> torch.device:
     return torch.device(name)
 
 
+def make_agent(
+    config: IDRLConfig, data: DelayedDataset, episodes: np.ndarray, device: torch.device
+) -> IDRLAgent:
+    """The agent of `config.algo` (with `config.steps` resolved) learning from `episodes` of `data`."""
+    variant, meta = ALGOS[config.algo], data.meta
+    sampler = AugmentedSampler if variant.observation == "augmented" else DelayedSampler
+    expert = sampler(data, episodes=episodes, seed=config.seed, device=device)
+    observation_space, action_space = task_spaces(meta.env_id)
+    obs_dim, act_dim = observation_space.shape[0], action_space.shape[0]
+    x_dim = (
+        augmented_space(observation_space, action_space, meta.delay).shape[0]
+        if variant.observation == "augmented"
+        else obs_dim
+    )
+    spec = actor_spec(
+        config.algo,
+        meta.env_id,
+        meta.delay,
+        variant.observation,
+        x_dim,
+        act_dim,
+        config.adsac.hidden,
+        action_space.low,
+        action_space.high,
+        meta.pre_actions.value,
+    )
+    return IDRLAgent(config, expert, spec, obs_dim, device)
+
+
 def train_idrl(config: IDRLConfig, run_dir: Path, resume: bool = False, progress: bool = True) -> dict:
     """Train (or resume) IDRL on `config.dataset` in `run_dir`; returns result.json's content."""
     if config.algo not in ALGOS:
@@ -238,27 +279,5 @@ def train_idrl(config: IDRLConfig, run_dir: Path, resume: bool = False, progress
     device = resolve_device(config.device)
     run_dir = Path(run_dir)
     loop, episodes = start_imitation(config, data, variant.observation, run_dir, resume)
-    sampler = AugmentedSampler if variant.observation == "augmented" else DelayedSampler
-    expert = sampler(data, episodes=episodes, seed=config.seed, device=device)
-    observation_space, action_space = task_spaces(meta.env_id)
-    obs_dim, act_dim = observation_space.shape[0], action_space.shape[0]
-    low, high = action_space.low, action_space.high
-    x_dim = (
-        augmented_space(observation_space, action_space, delay).shape[0]
-        if variant.observation == "augmented"
-        else obs_dim
-    )
-    spec = actor_spec(
-        config.algo,
-        meta.env_id,
-        delay,
-        variant.observation,
-        x_dim,
-        act_dim,
-        config.adsac.hidden,
-        low,
-        high,
-        meta.pre_actions.value,
-    )
-    agent = IDRLAgent(config, expert, spec, obs_dim, device)
+    agent = make_agent(config, data, episodes, device)
     return run_imitation(agent, config.algo, data, loop, run_dir, resume, progress, len(episodes))

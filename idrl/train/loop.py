@@ -105,8 +105,19 @@ def default_run_dir(runs: str | Path, algo: str, dataset: str, n_traj: int | Non
     return Path(runs) / algo / name / f"n{n_traj or 'all'}-s{seed}"
 
 
+def _as_saved(value: Any) -> Any:
+    """A config value as a run saved before some fields existed has it: nested configs as dicts, and
+    the fields a config class lists in `PREDATED` at the value they had before they existed."""
+    if not dataclasses.is_dataclass(value):
+        return value
+    out = {f.name: _as_saved(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    return {**out, **getattr(type(value), "PREDATED", {})}
+
+
 def config_defaults(cls: type) -> dict[str, Any]:
-    """A config dataclass's field defaults as JSON (nested configs as dicts); required fields absent."""
+    """What a saved config of `cls` that lacks a field had there, as JSON: the field's default, or the
+    value the class's `PREDATED` names for fields that changed the behaviour when they came; required
+    fields absent."""
     out: dict[str, Any] = {}
     for f in dataclasses.fields(cls):
         if f.default is not dataclasses.MISSING:
@@ -115,7 +126,8 @@ def config_defaults(cls: type) -> dict[str, Any]:
             value = f.default_factory()
         else:
             continue
-        out[f.name] = dataclasses.asdict(value) if dataclasses.is_dataclass(value) else value
+        out[f.name] = _as_saved(value)
+    out.update(getattr(cls, "PREDATED", {}))
     return json.loads(json.dumps(out))
 
 
