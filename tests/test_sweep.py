@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -45,6 +46,7 @@ def filed(spec: SweepSpec) -> list[Path]:
 def test_local_grid_runs_then_resumes_without_redoing(tmp_path: Path) -> None:
     spec = SweepSpec.load(write_spec(tmp_path))
     assert len(cells(spec)) == 4
+    assert [c.seed for c in cells(replace(spec, seeds=(0, 1)))] == [0] * 4 + [1] * 4  # seed-major
     # One cell was stopped after its first checkpoint: a checkpoint, no result.
     idrl_cell = next(c for c in cells(spec) if c.algo == "idrl" and c.delay == 2)
     stopped = default_run_dir(spec.runs, idrl_cell.algo, idrl_cell.dataset, idrl_cell.demos, idrl_cell.seed)

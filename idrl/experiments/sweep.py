@@ -89,8 +89,10 @@ class Cell:
 
 
 def cells(spec: SweepSpec) -> list[Cell]:
-    grid = itertools.product(spec.tasks, spec.delays, spec.demos, spec.algos, spec.seeds)
-    return [Cell(t, d, n, a, s, spec.dataset.format(task=t.lower(), delay=d)) for t, d, n, a, s in grid]
+    """The grid, seed-major: a sweep stopped part way has every setting's first seeds, not all seeds
+    of the first settings."""
+    grid = itertools.product(spec.seeds, spec.tasks, spec.delays, spec.demos, spec.algos)
+    return [Cell(t, d, n, a, s, spec.dataset.format(task=t.lower(), delay=d)) for s, t, d, n, a in grid]
 
 
 def _filed(spec: SweepSpec, cell: Cell) -> Path:
