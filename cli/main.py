@@ -104,7 +104,9 @@ def train(algo: str, out: str | None, resume: bool, quiet: bool, **options: obje
     run_dir = (
         Path(out)
         if out
-        else default_run_dir("runs", algo, options["dataset"], options["n_traj"], options["seed"])
+        else default_run_dir(
+            "runs", algo, options["dataset"], options["n_traj"], options["seed"], bool(options["bf16"])
+        )
     )
     if options["eval_every"] is None:
         del options["eval_every"]  # each algorithm's own default

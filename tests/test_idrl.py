@@ -237,6 +237,32 @@ def test_bf16_autocast_runs_and_stays_finite(pendulum_dataset: str, tmp_path: Pa
     assert all(w.dtype == torch.float32 and torch.isfinite(w).all() for w in weights.values())
 
 
+def test_an_optimiser_step_under_autocast_is_seen_by_the_next_forward_pass() -> None:
+    """Autocast caches bf16 copies of the weights for its whole region: every step must drop them, or
+    the rest of a --bf16 update (rewards, the second actor step) runs on the weights of before it."""
+    from idrl.train.updates import gradient_step
+
+    torch.manual_seed(0)
+    net, x = torch.nn.Linear(4, 1), torch.randn(8, 4)
+    opt = torch.optim.SGD(net.parameters(), lr=1.0)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        before = net(x)
+        gradient_step(opt, net(x).float().pow(2).mean())
+        after = net(x)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        fresh = net(x)
+    assert torch.equal(after, fresh) and not torch.equal(before, after)
+
+
+def test_bf16_runs_get_their_own_default_folder(pendulum_dataset: str) -> None:
+    from idrl.train.loop import default_run_dir
+
+    plain = default_run_dir("runs", "idrl", pendulum_dataset, 3, 0)
+    assert default_run_dir("runs", "idrl", pendulum_dataset, 3, 0, bf16=True) == (
+        Path("runs") / "idrl+bf16" / plain.relative_to("runs/idrl")
+    )
+
+
 @pytest.mark.parametrize("augmented", [False, True])
 def test_bc_matches_the_expert_far_better_than_chance(augmented: bool, tmp_path: Path) -> None:
     """On the shipped expert's InvertedPendulum-v4 D=5 data, BC's actions approach the expert's."""

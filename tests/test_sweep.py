@@ -11,7 +11,7 @@ import yaml
 from idrl_cli.main import main
 from test_collect import refused
 
-from idrl.experiments.sweep import SweepSpec, cells, sweep
+from idrl.experiments.sweep import SweepSpec, _filed, cells, sweep
 from idrl.train.loop import default_run_dir
 
 TINY = {
@@ -47,6 +47,10 @@ def test_local_grid_runs_then_resumes_without_redoing(tmp_path: Path) -> None:
     spec = SweepSpec.load(write_spec(tmp_path))
     assert len(cells(spec)) == 4
     assert [c.seed for c in cells(replace(spec, seeds=(0, 1)))] == [0] * 4 + [1] * 4  # seed-major
+    bf16 = replace(spec, idrl={"bf16": True})
+    assert [_filed(bf16, c).parts[-4] for c in cells(spec)] == [
+        c.algo + "+bf16" * (c.algo == "idrl") for c in cells(spec)
+    ]
     # One cell was stopped after its first checkpoint: a checkpoint, no result.
     idrl_cell = next(c for c in cells(spec) if c.algo == "idrl" and c.delay == 2)
     stopped = default_run_dir(spec.runs, idrl_cell.algo, idrl_cell.dataset, idrl_cell.demos, idrl_cell.seed)

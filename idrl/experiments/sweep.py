@@ -95,9 +95,15 @@ def cells(spec: SweepSpec) -> list[Cell]:
     return [Cell(t, d, n, a, s, spec.dataset.format(task=t.lower(), delay=d)) for s, t, d, n, a in grid]
 
 
+def _run_dir(spec: SweepSpec, cell: Cell) -> Path:
+    """The cell's run folder: `idrl train`'s default for the same run (bf16 ones apart)."""
+    bf16 = cell.algo not in ("airl", "bc", "bc-aug") and bool(spec.idrl.get("bf16"))
+    return default_run_dir(spec.runs, cell.algo, cell.dataset, cell.demos, cell.seed, bf16)
+
+
 def _filed(spec: SweepSpec, cell: Cell) -> Path:
-    folder = default_run_dir(spec.runs, cell.algo, cell.dataset, cell.demos, cell.seed)
-    return Path(spec.results) / "runs" / cell.algo / folder.parent.name / folder.name / "eval.json"
+    folder = _run_dir(spec, cell)
+    return Path(spec.results) / "runs" / folder.relative_to(spec.runs) / "eval.json"  # as `archive` files it
 
 
 def prepare_datasets(spec: SweepSpec, progress: bool = True) -> None:
@@ -132,7 +138,7 @@ def run_cell(spec: SweepSpec, cell: Cell) -> str:
     from idrl.experiments.report import archive
 
     torch.set_num_threads(1)
-    folder = default_run_dir(spec.runs, cell.algo, cell.dataset, cell.demos, cell.seed)
+    folder = _run_dir(spec, cell)
     if not (folder / "result.json").exists():
         if cell.algo == "airl":
             from idrl.train.airl import AIRLConfig, train_airl

@@ -99,10 +99,13 @@ class LoopConfig:
                 raise IdrlError(f"{flag} must be a positive integer, got {value!r}")
 
 
-def default_run_dir(runs: str | Path, algo: str, dataset: str, n_traj: int | None, seed: int) -> Path:
-    """Where a training run lives unless told otherwise: the same for `idrl train` and a sweep's cell."""
+def default_run_dir(
+    runs: str | Path, algo: str, dataset: str, n_traj: int | None, seed: int, bf16: bool = False
+) -> Path:
+    """Where a training run lives unless told otherwise: the same for `idrl train` and a sweep's cell.
+    bf16 runs get a folder of their own (`idrl+bf16`), beside the float32 run they are checked against."""
     name = str(dataset).rstrip("/").replace("://", "_").replace("/", "_")
-    return Path(runs) / algo / name / f"n{n_traj or 'all'}-s{seed}"
+    return Path(runs) / (algo + "+bf16" if bf16 else algo) / name / f"n{n_traj or 'all'}-s{seed}"
 
 
 def _as_saved(value: Any) -> Any:
