@@ -25,6 +25,11 @@ def check() -> None:
         raise KeyboardInterrupt
 
 
+def requested() -> bool:
+    """Whether a stop was requested (for loops that first reach a safe point of their own)."""
+    return _requested.is_set()
+
+
 @contextlib.contextmanager
 def cooperative() -> Iterator[None]:
     """A section whose loops call `check()`: a first signal is deferred to the next check."""
@@ -43,8 +48,15 @@ def _handler(signum: int, frame: FrameType | None) -> None:
     raise KeyboardInterrupt
 
 
-def install() -> None:
-    """Route SIGINT and SIGTERM through the handler (also where a parent had SIGINT ignored)."""
-    _requested.clear()
+def install(clear: bool = True) -> None:
+    """Route SIGINT and SIGTERM through the handler (also where a parent had SIGINT ignored).
+
+    `clear=False` keeps a stop already requested: a sweep's worker process that was asked to stop
+    stops the next cell it is handed too. Only the main thread can take signals; elsewhere a no-op.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return
+    if clear:
+        _requested.clear()
     signal.signal(signal.SIGINT, _handler)
     signal.signal(signal.SIGTERM, _handler)

@@ -206,6 +206,25 @@ def test_resume_repeats_the_run_exactly(pendulum_dataset: str, tmp_path: Path, a
     assert_same_policy(tmp_path / "straight" / "policy", tmp_path / "resumed" / "policy")
 
 
+def test_a_stop_request_checkpoints_at_the_episode_end_and_resumes_exactly(
+    pendulum_dataset: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Ctrl-C (as the flag the handler sets) mid-episode: the episode finishes, a checkpoint is written
+    there although none was due, the run stops, and resumed it equals a run that never stopped."""
+    from idrl import interrupt
+
+    train_idrl(tiny(pendulum_dataset, 700), tmp_path / "straight", progress=False)
+    config = replace(tiny(pendulum_dataset, 700), checkpoint_every=10_000)  # none due before the end
+    monkeypatch.setattr(interrupt, "requested", lambda: True)  # asked during the first episode
+    with pytest.raises(KeyboardInterrupt):
+        train_idrl(config, tmp_path / "stopped", progress=False)
+    state = torch.load(tmp_path / "stopped" / "checkpoint.pt", weights_only=True)
+    assert state["step"] == 200 and state["episode"] == 1  # Pendulum-v1: 200-step episodes
+    monkeypatch.setattr(interrupt, "requested", lambda: False)
+    train_idrl(config, tmp_path / "stopped", resume=True, progress=False)
+    assert_same_policy(tmp_path / "straight" / "policy", tmp_path / "stopped" / "policy")
+
+
 def test_aux_delay_supported_and_bounded(pendulum_dataset: str, tmp_path: Path) -> None:
     result = train_idrl(tiny(pendulum_dataset, 200, aux_delay=2), tmp_path / "tau", progress=False)
     assert np.isfinite(result["final_validation_return"])

@@ -104,15 +104,19 @@ def test_bad_specs_are_refused(capsys, tmp_path: Path) -> None:
 
 
 def test_ctrl_c_stops_a_live_sweep_and_the_next_one_resumes(tmp_path: Path) -> None:
-    """A real `idrl sweep` process, interrupted once its cell has checkpointed, exits 130; run again, it
-    resumes the cell from that checkpoint and files it."""
+    """A real `idrl sweep` process, interrupted mid-episode before any checkpoint was due, lets its cell
+    finish the episode and checkpoint there, and exits 130; run again, it resumes the cell from that
+    checkpoint and files it."""
     import os
     import signal
     import subprocess
     import sys
     import time
 
-    path = write_spec(tmp_path, delays=[2], algos=["idrl"], steps=600)
+    import torch
+
+    idrl = {**TINY["idrl"], "checkpoint_every": 10_000}  # no checkpoint due before the end
+    path = write_spec(tmp_path, delays=[2], algos=["idrl"], steps=600, idrl=idrl)
     spec = SweepSpec.load(path)
     cell = cells(spec)[0]
     folder = default_run_dir(spec.runs, cell.algo, cell.dataset, cell.demos, cell.seed)
@@ -120,12 +124,14 @@ def test_ctrl_c_stops_a_live_sweep_and_the_next_one_resumes(tmp_path: Path) -> N
     proc = subprocess.Popen(cmd, env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)  # fmt: skip
     deadline = time.time() + 120
-    while not (folder / "checkpoint.pt").exists():
+    while not (folder / "best").exists():  # the cell is in its loop (first evaluation: step 120)
         assert time.time() < deadline and proc.poll() is None, proc.communicate()
         time.sleep(0.1)
     os.killpg(proc.pid, signal.SIGINT)  # as Ctrl-C does: the whole process group
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130 and "Traceback" not in err, err
     assert not (folder / "result.json").exists()
+    stopped_at = torch.load(folder / "checkpoint.pt", weights_only=True)["step"]
+    assert 0 < stopped_at < 600 and stopped_at % 200 == 0  # at an episode's end (Pendulum-v1: 200 steps)
     report = sweep(spec, progress=False)
     assert report.done == [cell.name] and json.loads((folder / "result.json").read_text())["steps"] == 600

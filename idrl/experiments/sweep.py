@@ -135,8 +135,10 @@ def run_cell(spec: SweepSpec, cell: Cell) -> str:
     """Train (or resume, or only file) one cell, then file it; runs in a worker process."""
     import torch
 
+    from idrl import interrupt
     from idrl.experiments.report import archive
 
+    interrupt.install(clear=False)  # Ctrl-C reaches the workers too: each checkpoints at its episode's end
     torch.set_num_threads(1)
     folder = _run_dir(spec, cell)
     if not (folder / "result.json").exists():

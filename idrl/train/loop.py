@@ -6,7 +6,8 @@ policy), ``best/`` (the best on validation seeds) and ``result.json``.
 
 Checkpoints are written between episodes only, after the next episode's reset seed is fixed, so a
 resumed run repeats the stopped one step for step (tested), and resuming a finished run with a
-larger step budget continues it as if it had never stopped. Training episode i of seed s is reset
+larger step budget continues it as if it had never stopped. A first Ctrl-C or SIGTERM lets the
+episode under way finish, checkpoints there and stops (KeyboardInterrupt); a second stops at once. Training episode i of seed s is reset
 with seed ``s * 1_000_000 + i``; validation episodes use the evaluator's own seeds, and reported
 figures (expert cards) come from yet another seed set, so nothing reported was selected on.
 """
@@ -204,7 +205,6 @@ def run_loop(
     bar = tqdm(total=loop.steps, initial=step, unit="step", disable=not progress, desc=desc)
     with interrupt.cooperative():
         while step < loop.steps:
-            interrupt.check()
             action = agent.act(obs, step, rng)
             next_obs, reward, terminated, truncated, info = env.step(action)
             agent.observe(obs, action, float(reward), next_obs, terminated, truncated, info)
@@ -237,7 +237,8 @@ def run_loop(
                 ep_ret, ep_len = 0.0, 0
                 obs, info = env.reset(seed=loop.seed * TRAIN_SEED_STRIDE + episode)
                 agent.begin_episode(obs, info)
-                if step - last_ckpt >= loop.checkpoint_every:
+                stop = interrupt.requested()
+                if stop or step - last_ckpt >= loop.checkpoint_every:
                     save_checkpoint(
                         {
                             **agent.state_dict(),
@@ -250,6 +251,9 @@ def run_loop(
                         ckpt_path,
                     )
                     last_ckpt = step
+                if stop:
+                    bar.close()
+                    raise KeyboardInterrupt
     bar.close()
     logger.close()
     env.close()
