@@ -206,7 +206,7 @@ def render(results_dir: Path, figures: list[Path] | None = None, relative_to: Pa
     lines = [
         "# Results",
         "",
-        "Rendered by `idrl report` from the files under `results/runs/` alone. Each run's final policy was",
+        f"Rendered by `idrl report` from the files under `{Path(results_dir).as_posix()}/runs/` alone. Each run's final policy was",
         f"evaluated by `idrl results add` on the report seeds ({REPORT_EPISODES} deterministic episodes in the",
         "delayed environment; training validated on other seeds). Commands, configs, commits and hardware",
         'are in each run\'s folder. "Best on validation": the policy each run kept as its best on the validation',
