@@ -23,6 +23,14 @@ def mlp(
     return nn.Sequential(*layers)
 
 
+class Tanh(nn.Module):
+    """tanh computed in float32 whatever its input: under bf16 autocast a CPU tanh on bfloat16 ran
+    about twice as slow as on float32 here (torch 2.13 profile of the discriminator)."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.tanh(x.float())
+
+
 class SquashedGaussianActor(nn.Module):
     """The SAC actor: a Gaussian over pre-tanh actions, squashed and rescaled to the action box."""
 

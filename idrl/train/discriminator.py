@@ -10,7 +10,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from idrl.errors import IdrlError
-from idrl.nets import mlp
+from idrl.nets import Tanh, mlp
 from idrl.train.updates import gradient_step
 
 
@@ -53,9 +53,9 @@ class Discriminator(nn.Module):
     def __init__(self, x_dim: int, act_dim: int, config: DiscriminatorConfig) -> None:
         super().__init__()
         self.config = config
-        self.net = mlp(x_dim + act_dim, 1, config.hidden, activation=nn.Tanh)  # g
+        self.net = mlp(x_dim + act_dim, 1, config.hidden, activation=Tanh)  # g
         if config.shaping is not None:
-            self.shaping = mlp(x_dim, 1, config.shaping, activation=nn.Tanh)  # h
+            self.shaping = mlp(x_dim, 1, config.shaping, activation=Tanh)  # h
         self.opt = torch.optim.Adam(self.parameters(), lr=config.lr, fused=True)
 
     def logit(
@@ -93,7 +93,8 @@ class Discriminator(nn.Module):
         with shaping also (x', done). A zero penalty weight skips the penalty's computation.
         """
         cfg = self.config
-        logit_e, logit_p = self.logit(*expert), self.logit(*policy)
+        both = tuple(None if e is None else torch.cat([e, p]) for e, p in zip(expert, policy, strict=True))
+        logit_e, logit_p = self.logit(*both).split([len(expert[0]), len(policy[0])])  # one pass for both
         bce = F.binary_cross_entropy_with_logits(
             logit_e, torch.ones_like(logit_e)
         ) + F.binary_cross_entropy_with_logits(logit_p, torch.zeros_like(logit_p))

@@ -186,8 +186,9 @@ class IDRLAgent:
         x_e, a_e, flag_e = self._expert_batch(batch_size)
         rows, _ = self.replay.windows(self.replay.sample_rows(batch_size, rng), 1, self.device)
         x_p, a_p, flag_p = rows["x"][:, 0], rows["action"][:, 0], rows["absorbing"][:, 0]
-        with torch.no_grad():
-            lp_e, lp_p = self._log_pi(x_e, a_e, flag_e), self._log_pi(x_p, a_p, flag_p)
+        with torch.no_grad():  # both batches in one pass of the actor
+            log_pi = self._log_pi(torch.cat([x_e, x_p]), torch.cat([a_e, a_p]), torch.cat([flag_e, flag_p]))
+        lp_e, lp_p = (None, None) if log_pi is None else log_pi.split([len(x_e), len(x_p)])
         return self.disc.update(
             (self._disc_x(x_e, flag_e), a_e, lp_e), (self._disc_x(x_p, flag_p), a_p, lp_p)
         )
