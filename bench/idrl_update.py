@@ -3,8 +3,9 @@
 Times, on Hopper-v4 with delay 5 (a small random-policy dataset: the data do not change the cost),
 the parts of `IDRLAgent._update` called one by one (the discriminator step with its log pi terms;
 the n-step window batch; the AD-SAC step, whose rewards for 3 x 256 rows the frozen discriminator
-computes), the whole update in float32 and under bf16 autocast, and an actor-loss step (the actor
-and both critics forward and backward) eager against `torch.compile`d, in float32 and bf16. Each
+computes), the whole update in float32 and under bf16 autocast, an actor-loss step (the actor
+and both critics forward and backward) eager against `torch.compile`d, in float32 and bf16, and the
+twin critics as two MLPs against one batched network. Each
 figure is the median of `--repeats` timed blocks of `--n` calls, interleaved so that a change of the
 machine's load hits all alike; the load average is recorded.
 
@@ -105,6 +106,27 @@ def main() -> None:
 
         return run
 
+    # Twin critics: two MLPs (idrl's TwinQ) against one batched network (the layers' two weight
+    # matrices stacked, one baddbmm each), forward and backward on the same batch
+    twin = fp32.adsac.critic
+    layers = [[m for m in net if isinstance(m, torch.nn.Linear)] for net in (twin.q1, twin.q2)]
+    stacked_w = [torch.stack([a.weight.T, b.weight.T]).requires_grad_() for a, b in zip(*layers, strict=True)]
+    stacked_b = [
+        torch.stack([a.bias, b.bias])[:, None].requires_grad_() for a, b in zip(*layers, strict=True)
+    ]
+    critic_x = torch.cat([x_tau, batch["action"][:, 0]], -1)
+
+    def twin_step() -> None:
+        q1, q2 = twin.q1(critic_x), twin.q2(critic_x)
+        (q1.sum() + q2.sum()).backward()
+
+    def batched_twin_step() -> None:
+        h = critic_x.expand(2, -1, -1)
+        for i, (w, b) in enumerate(zip(stacked_w, stacked_b, strict=True)):
+            h = torch.baddbmm(b, h, w)
+            h = torch.relu(h) if i < len(stacked_w) - 1 else h
+        h.sum().backward()
+
     compiled = torch.compile(actor_loss)
     started = time.perf_counter()
     for autocast in (False, True):
@@ -122,6 +144,8 @@ def main() -> None:
         "actor-loss step, torch.compile float32": actor_step(compiled, False),
         "actor-loss step, eager bf16": actor_step(actor_loss, True),
         "actor-loss step, torch.compile bf16": actor_step(compiled, True),
+        "twin critics forward + backward, two MLPs (idrl)": twin_step,
+        "twin critics forward + backward, one batched network (baddbmm)": batched_twin_step,
     }
     for fn in cases.values():  # warm up
         for _ in range(3):
