@@ -99,6 +99,13 @@ def test_bad_specs_are_refused(capsys, tmp_path: Path) -> None:
     refused(capsys, "sweep", str(bad), match="unknown keys algo")
     bad.write_text("tasks: [Pendulum-v1]\ndelays: [2]\nalgos: [gail]\n")
     refused(capsys, "sweep", str(bad), match="unknown algos gail")
+    for settings, match in [("idrl: {bogus: 1}", "unexpected keyword argument 'bogus'"),
+                            ("idrl: {disc: {form: nope}}", "disc.form must be airl or logit"),
+                            ("idrl: {disc: 5}", "disc must be a mapping of DiscriminatorConfig fields"),
+                            ("bc: {nope: 1}", "bad settings for bc")]:  # fmt: skip
+        algo = settings.split(":")[0]
+        bad.write_text(f"tasks: [Pendulum-v1]\ndelays: [2]\nalgos: [{algo}]\n{settings}\n")
+        refused(capsys, "sweep", str(bad), "--dry-run", match=match)  # before anything runs
     code = main(["sweep", str(write_spec(tmp_path)), "--dry-run"])
     assert code == 0 and "# 4 cells:" in capsys.readouterr().out
 

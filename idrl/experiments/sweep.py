@@ -13,7 +13,7 @@ from __future__ import annotations
 import itertools
 import os
 import traceback
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass, field
 from multiprocessing import get_context
@@ -71,6 +71,7 @@ class SweepSpec:
         bad = sorted(set(spec.algos) - set(ALGOS))
         if bad:
             raise IdrlError(f"{path}: unknown algos {', '.join(bad)}; choose from {', '.join(ALGOS)}")
+        check_settings(spec, path)
         return spec
 
 
@@ -131,6 +132,45 @@ def prepare_datasets(spec: SweepSpec, progress: bool = True) -> None:
             raise IdrlError(f"make must be manifest, random:N or none, got {spec.make!r}")
 
 
+def cell_run(spec: SweepSpec, cell: Cell) -> tuple[Callable[..., Any], Any]:
+    """The trainer of a cell and the config it trains with (built here, so bad settings fail here)."""
+    if cell.algo == "airl":
+        from idrl.train.airl import AIRLConfig, train_airl
+        from idrl.train.discriminator import DiscriminatorConfig
+        from idrl.train.ppo import PPOConfig
+
+        extra = _overrides(spec.airl, {"ppo": PPOConfig, "disc": DiscriminatorConfig})
+        config = AIRLConfig(
+            dataset=cell.dataset, n_traj=cell.demos, seed=cell.seed, steps=spec.steps, **extra
+        )
+        return train_airl, config
+    if cell.algo in ("bc", "bc-aug"):
+        from idrl.train.bc import BCConfig, train_bc
+
+        steps = {} if spec.steps is None else {"max_updates": spec.steps}
+        config = BCConfig(dataset=cell.dataset, augmented=cell.algo == "bc-aug", n_traj=cell.demos,
+                          seed=cell.seed, **{**spec.bc, **steps})  # fmt: skip
+        return train_bc, config
+    from idrl.train.adsac import ADSACConfig
+    from idrl.train.discriminator import DiscriminatorConfig
+    from idrl.train.idrl_trainer import IDRLConfig, train_idrl
+
+    extra = _overrides(spec.idrl, {"adsac": ADSACConfig, "disc": DiscriminatorConfig})
+    config = IDRLConfig(dataset=cell.dataset, algo=cell.algo, n_traj=cell.demos, seed=cell.seed,
+                        steps=spec.steps, **extra)  # fmt: skip
+    return train_idrl, config
+
+
+def check_settings(spec: SweepSpec, path: Path) -> None:
+    """Build one cell's config per algorithm, so that a bad trainer setting stops the sweep before it
+    starts, with one line, rather than failing every cell."""
+    for cell in {c.algo: c for c in cells(spec)}.values():
+        try:
+            cell_run(spec, cell)
+        except (IdrlError, TypeError, ValueError, AttributeError) as err:  # TypeError: an unknown field
+            raise IdrlError(f"{path}: bad settings for {cell.algo}: {err}") from None
+
+
 def run_cell(spec: SweepSpec, cell: Cell) -> str:
     """Train (or resume, or only file) one cell, then file it; runs in a worker process."""
     import torch
@@ -142,38 +182,18 @@ def run_cell(spec: SweepSpec, cell: Cell) -> str:
     torch.set_num_threads(1)
     folder = _run_dir(spec, cell)
     if not (folder / "result.json").exists():
-        if cell.algo == "airl":
-            from idrl.train.airl import AIRLConfig, train_airl
-            from idrl.train.discriminator import DiscriminatorConfig
-            from idrl.train.ppo import PPOConfig
-
-            extra = _overrides(spec.airl, {"ppo": PPOConfig, "disc": DiscriminatorConfig})
-            config = AIRLConfig(
-                dataset=cell.dataset, n_traj=cell.demos, seed=cell.seed, steps=spec.steps, **extra
-            )
-            train_airl(config, folder, resume=(folder / "checkpoint.pt").exists(), progress=False)
-        elif cell.algo in ("bc", "bc-aug"):
-            from idrl.train.bc import BCConfig, train_bc
-
-            steps = {} if spec.steps is None else {"max_updates": spec.steps}
-            config = BCConfig(dataset=cell.dataset, augmented=cell.algo == "bc-aug", n_traj=cell.demos,
-                              seed=cell.seed, **{**spec.bc, **steps})  # fmt: skip
-            train_bc(config, folder, progress=False)
-        else:
-            from idrl.train.adsac import ADSACConfig
-            from idrl.train.discriminator import DiscriminatorConfig
-            from idrl.train.idrl_trainer import IDRLConfig, train_idrl
-
-            extra = _overrides(spec.idrl, {"adsac": ADSACConfig, "disc": DiscriminatorConfig})
-            config = IDRLConfig(dataset=cell.dataset, algo=cell.algo, n_traj=cell.demos, seed=cell.seed,
-                                steps=spec.steps, **extra)  # fmt: skip
-            train_idrl(config, folder, resume=(folder / "checkpoint.pt").exists(), progress=False)
+        train, config = cell_run(spec, cell)
+        resume = {} if cell.algo in ("bc", "bc-aug") else {"resume": (folder / "checkpoint.pt").exists()}
+        train(config, folder, progress=False, **resume)
     return str(archive(folder, Path(spec.results)))
 
 
 def _overrides(fields: dict[str, Any], nested: dict[str, type]) -> dict[str, Any]:
     """A spec's config fields for one trainer, its nested configs (`nested`: field -> class) built."""
     out = dict(fields)
+    for key, cls in nested.items():
+        if key in out and not isinstance(out[key], dict):
+            raise IdrlError(f"{key} must be a mapping of {cls.__name__} fields, got {out[key]!r}")
     out.update({k: cls(**_tuples(out[k])) for k, cls in nested.items() if k in out})
     return out
 
