@@ -32,8 +32,7 @@ class DiscriminatorConfig:
     # log pi on DAC's absorbing rows in the AIRL form. "zero": expert and agent alike take the absorbing
     # state's zero action with probability 1, so log pi = 0 there (our choice; the paper is silent).
     # "policy": the actor's density of the zero action at the absorbing input, where the actor never
-    # acts; very negative, so clamped it raised the absorbing logit by up to log_pi_clamp and falling
-    # paid more than balancing (InvertedPendulum D=10, docs/idrl.md).
+    # acts: an arbitrary shift of the reward for ending an episode, up to log_pi_clamp (docs/idrl.md).
     absorbing_log_pi: str = "zero"
     # AIRL's shaping (Fu et al.): R(x, a, x') = g(x, a) + gamma (1 - done) h(x') - h(x), h an MLP with
     # these hidden sizes; None: R = g(x, a), as DAC and IDRL use it
