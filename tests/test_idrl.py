@@ -350,10 +350,19 @@ def test_paper_layout_tables_and_aggregate_from_a_fixture_folder(tmp_path: Path)
         "rows": {"random": {"return_mean": 10.0, "return_std": 0.0}},
     }
     (tmp_path / "reference" / "task-v0-d5.json").write_text(json.dumps(reference))
+    (tmp_path / "variants" / "old-rule").mkdir(parents=True)
+    (tmp_path / "variants" / "old-rule" / "README.md").write_text("# Variant: the old rule\n\nWhy.\n")
+    old_run = tmp_path / "variants" / "old-rule" / "runs" / "idrl" / "ds-d5" / "n100-s9"
+    old_run.mkdir(parents=True)
+    (old_run / "result.json").write_text(
+        json.dumps({"env_id": "Task-v0", "delay": 5, "n_traj": 100, "seed": 9})
+    )
+    (old_run / "eval.json").write_text(json.dumps({"return_mean": 0.0, "return_std": 0.0}))
     text = render(tmp_path)
+    assert f"- `{(tmp_path / 'variants' / 'old-rule').as_posix()}`: Variant: the old rule" in text
     assert (
         "| Task-v0 | 5 | 110.00 | 20.00 ± 7.07 (4) | **325.00 ± 389.78 (4)** |" in text
-    )  # dac, idrl columns
+    )  # dac, idrl columns (the variant's runs are not in them)
     assert "| Task-v0 | 10 | 110.00 | **50.00 ± 0.00 (1)** | - |" in text
     # idrl normalised: 0.9, 1.0, 0.8, 9.9 -> IQM of the middle two = 0.95; dac's settings lack D=10's reference
     assert "| idrl | 4 | 1 | 0.950 |" in text and "| dac | 4 | 1 | 0.100 |" in text

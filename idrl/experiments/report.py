@@ -264,6 +264,14 @@ def render(results_dir: Path, figures: list[Path] | None = None, relative_to: Pa
                   "dashed: offline methods at their final return; dotted: the reference rows.", ""]  # fmt: skip
         base = Path(relative_to) if relative_to else Path(".")
         lines += [f"![{p.stem}]({os.path.relpath(p, base)})" for p in figures]
+    variants = sorted(p.parent for p in Path(results_dir).glob("variants/*/README.md"))
+    if variants:
+        lines += ["", "## Variants", "",
+                  "Runs of other settings or of an earlier rule, filed apart so that the tables above hold the",
+                  "current algorithms only; each folder's README says what differs and how its report is made.", ""]  # fmt: skip
+        for folder in variants:
+            title = folder.joinpath("README.md").read_text().splitlines()[0].lstrip("# ").strip()
+            lines.append(f"- `{folder.as_posix()}`: {title}")
     lines += ["", "Runs:", ""]
     for runs in groups.values():
         for r in runs:
