@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import os
 import platform
 import shlex
@@ -12,12 +13,14 @@ from pathlib import Path
 CODE_PATHS = (":/idrl", ":/cli", ":/bench", ":/pyproject.toml")  # from the top of the checkout
 
 
+@functools.cache
 def git_commit() -> str | None:
     """The commit of the idrl checkout in use, with ``-dirty`` if its code differs from it (the
     library, the command line, the benchmarks, pyproject.toml; run folders, results and docs that
     change as runs go do not count).
 
-    Call it when a run starts: the code that ran is the code of that moment.
+    Call it when a run starts. It is read once per process: a long-lived process (a sweep's worker)
+    keeps running the code it imported first, even when HEAD moves on under it.
     """
     here = Path(__file__).resolve().parent
     try:
