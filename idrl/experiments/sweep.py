@@ -182,9 +182,8 @@ def run_cell(spec: SweepSpec, cell: Cell) -> str:
     torch.set_num_threads(1)
     folder = _run_dir(spec, cell)
     if not (folder / "result.json").exists():
-        train, config = cell_run(spec, cell)
-        resume = {} if cell.algo in ("bc", "bc-aug") else {"resume": (folder / "checkpoint.pt").exists()}
-        train(config, folder, progress=False, **resume)
+        train, config = cell_run(spec, cell)  # bc writes no checkpoint, so it always starts afresh
+        train(config, folder, resume=(folder / "checkpoint.pt").exists(), progress=False)
     return str(archive(folder, Path(spec.results)))
 
 
