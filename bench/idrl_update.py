@@ -16,9 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import statistics
-import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -33,39 +31,19 @@ def main() -> None:
 
     import numpy as np
     import torch
+    from hopper_setup import hopper_agent, random_hopper_dataset
 
-    from idrl.data.collect import CollectConfig, collect
-    from idrl.data.loader import choose_episodes, load_dataset
-    from idrl.data.samplers import AugmentedSampler
-    from idrl.delay import augmented_space
-    from idrl.envs import task_spaces
-    from idrl.experts.teacher import actor_spec
     from idrl.provenance import bench_header, bench_record, git_commit
-    from idrl.train.adsac import ADSACConfig
-    from idrl.train.idrl_trainer import IDRLAgent, IDRLConfig
+    from idrl.train.idrl_trainer import IDRLAgent
 
     torch.set_num_threads(1)
     torch.manual_seed(0)
     commit = git_commit()
-    tmp = tempfile.mkdtemp(prefix="idrl-bench-update-")
-    os.environ["MINARI_DATASETS_PATH"] = tmp
-    path = collect(CollectConfig(env_id="Hopper-v4", delay=5, n_episodes=20, policy="random"), progress=False)
-    data = load_dataset(path)
-    obs_space, act_space = task_spaces("Hopper-v4")
-    x_dim = augmented_space(obs_space, act_space, 5).shape[0]
-    spec = actor_spec(
-        "idrl", "Hopper-v4", 5, "augmented", x_dim, 3, (256, 256), act_space.low, act_space.high
-    )
+    path = random_hopper_dataset()
     rng = np.random.default_rng(0)
 
     def agent(bf16: bool) -> IDRLAgent:
-        config = IDRLConfig(dataset=str(path), adsac=ADSACConfig(learning_starts=0), bf16=bf16)
-        expert = AugmentedSampler(data, episodes=choose_episodes(data.num_episodes, None, 0), seed=0)
-        a = IDRLAgent(config, expert, spec, 11, torch.device("cpu"))
-        for i in range(5000):
-            a.replay.add(x=rng.standard_normal(x_dim), x_tau=rng.standard_normal(11), action=rng.uniform(-1, 1, 3),
-                         next_x=rng.standard_normal(x_dim), next_x_tau=rng.standard_normal(11), end=i % 500 == 499)  # fmt: skip
-        return a
+        return hopper_agent(path, rng, bf16=bf16)
 
     fp32, bf16 = agent(False), agent(True)
     cfg = fp32.config.adsac
