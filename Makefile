@@ -6,7 +6,7 @@ PY := $(VENV)/bin/python
 TORCH ?= torch==2.13.0
 DEMO_ROOT ?= runs/demo-datasets
 
-.PHONY: setup demo test bench-loader bench-train bench-update bench-collect
+.PHONY: setup demo test bench-loader bench-train bench-update bench-flops bench-collect
 
 setup: $(VENV)/.installed
 
@@ -35,6 +35,9 @@ bench-train: setup
 
 bench-update: setup
 	$(PY) bench/idrl_update.py --out results/bench-idrl-update.json
+
+bench-flops: setup
+	$(PY) bench/update_flops.py --out results/bench-update-flops.json
 
 bench-collect: setup
 	$(PY) bench/collect.py --out results/bench-collect.json
