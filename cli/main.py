@@ -295,11 +295,16 @@ def expert_ship(run_dir: str, teacher_dir: str) -> None:
 
 @expert.command("report")
 @click.option("--out", type=click.Path(dir_okay=False), default="docs/experts.md", show_default=True)
-def expert_report(out: str) -> None:
-    """Write the table of shipped experts beside the paper's (from the cards alone)."""
+@click.option(
+    "--runs", type=click.Path(file_okay=False), default="runs/experts", show_default=True,
+    help="Where to look for VDPO runs that were not shipped.",
+)  # fmt: skip
+def expert_report(out: str, runs: str) -> None:
+    """Write the table of shipped experts beside the paper's (from the cards), and the VDPO runs
+    that were not shipped (from their result files)."""
     from idrl.experts.zoo import report
 
-    Path(out).write_text(report())
+    Path(out).write_text(report(runs=Path(runs)))
     click.echo(f"wrote {out}")
 
 

@@ -90,3 +90,15 @@ def test_ship_then_collect_with_the_expert(
     assert path.name == "pendulum-v1-d2-expert-v0"
     assert data.meta.policy.name == "vdpo" and data.meta.policy_card["delay"] == 2
     assert data.meta.policy.checkpoint_hash == card["policy_sha256"]
+    runs = tmp_path / "runs"
+    for delay, best in ((2, 1.0), (3, -812.5)):  # D=2 is shipped, D=3 is not
+        (runs / "pendulum-v1" / f"vdpo-d{delay}-s0").mkdir(parents=True)
+        result = {"env_id": "Pendulum-v1", "delay": delay, "steps": 400, "seed": 0,
+                  "best_validation_return": best, "final_validation_return": best - 1}  # fmt: skip
+        (runs / "pendulum-v1" / f"vdpo-d{delay}-s0" / "result.json").write_text(json.dumps(result))
+    text = zoo.report(runs=runs)
+    assert f"| Pendulum-v1 | 2 | {card['evaluation']['return_mean']:.2f} +- " in text
+    assert (
+        "## Trained, not shipped" in text and "| Pendulum-v1 | 3 | 400 | 0 | -812.50 | -813.50 | - |" in text
+    )
+    assert "| Pendulum-v1 | 2 | 400 |" not in text

@@ -113,8 +113,21 @@ def ship(run_dir: Path, teacher_dir: Path, zoo: Path | None = None, which: str =
     return ZooEntry(spec.env_id, spec.delay, target, card)
 
 
-def report(zoo: Path | None = None) -> str:
-    """docs/experts.md: every shipped expert beside the paper's, rendered from the cards alone."""
+def unshipped_runs(runs: Path, zoo: Path | None = None) -> list[dict[str, Any]]:
+    """The result.json of every finished VDPO run under `runs` (``<task>/vdpo-*/``) whose (task,
+    delay) has no shipped expert: the attempts that did not reach the zoo."""
+    shipped = {(e.env_id, e.delay) for e in list_experts(zoo)}
+    results = []
+    for path in sorted(runs.glob("*/vdpo-*/result.json")):
+        result = {**json.loads(path.read_text()), "folder": str(path.parent)}
+        if (result["env_id"], int(result["delay"])) not in shipped:
+            results.append(result)
+    return results
+
+
+def report(zoo: Path | None = None, runs: Path = Path("runs/experts")) -> str:
+    """docs/experts.md: every shipped expert beside the paper's, rendered from the cards alone, then
+    the VDPO runs under `runs` that were not shipped, from their result files."""
     from idrl.experts.paper import EXPERT_RETURNS
 
     lines = [
@@ -143,4 +156,22 @@ def report(zoo: Path | None = None) -> str:
         "depart from the reference VDPO code: see the docstring of `idrl/experts/vdpo.py`.",
         "",
     ]
+    unshipped = unshipped_runs(runs, zoo)
+    if unshipped:
+        lines += [
+            "## Trained, not shipped",
+            "",
+            f"Finished VDPO runs under `{runs}` for a (task, delay) without a shipped expert, read from their",
+            "`result.json` (returns on the validation seeds; each run's `config.json` holds its settings).",
+            "",
+            "| task | delay | steps | seed | best validation return | final validation return | paper VDPO expert | run |",
+            "|---|---:|---:|---:|---:|---:|---:|---|",
+        ]
+        for r in unshipped:
+            paper = EXPERT_RETURNS.get((r["env_id"], int(r["delay"])))
+            lines.append(
+                f"| {r['env_id']} | {r['delay']} | {r['steps']} | {r['seed']} | {r['best_validation_return']:.2f} | "
+                f"{r['final_validation_return']:.2f} | {'-' if paper is None else f'{paper:.2f}'} | `{r['folder']}` |"
+            )
+        lines.append("")
     return "\n".join(lines)
