@@ -410,3 +410,49 @@ def test_ppo_advantages_stop_at_episode_ends_and_bootstrap_time_limits() -> None
     # step 1 terminates: no bootstrap; step 2 is cut by a time limit: bootstraps from V(s'), stops there
     assert adv[1] == 1.0 and adv[2] == 1.0 + 0.5 * 10.0 and adv[0] == 1.0 + 0.5 * 10.0 + 0.5 * adv[1]
     assert adv[3] == 1.0 + 0.5 * 10.0
+
+
+@pytest.fixture
+def constant_expert_dataset(tmp_path: Path) -> str:
+    """Pendulum-v1 under delay 2 from an 'expert' that always pushes with +1.5, whatever it sees."""
+    from idrl.data.collect import CollectConfig, collect
+    from idrl.experts.teacher import actor_spec
+    from idrl.policy import ActorPolicy, save_policy
+
+    spec = actor_spec("constant", PENDULUM, 2, "delayed", 3, 1, (8,), np.array([-2.0]), np.array([2.0]))
+    expert = ActorPolicy.build(spec)
+    with torch.no_grad():
+        for p in expert.actor.parameters():
+            p.zero_()
+        expert.actor.trunk[-1].bias[0] = float(np.arctanh(1.5 / 2.0))  # mean action 1.5 everywhere
+    save_policy(expert, tmp_path / "constant")
+    config = CollectConfig(env_id=PENDULUM, delay=2, n_episodes=3, policy=str(tmp_path / "constant"))
+    return str(collect(config, progress=False))
+
+
+@pytest.mark.parametrize("algo", ["idrl", "idrl-noaux", "dac", "airl"])
+def test_adversarial_imitation_moves_the_policy_to_the_experts_action(
+    constant_expert_dataset: str, tmp_path: Path, algo: str
+) -> None:
+    """The easy case for each adversarial trainer: the expert's action is +1.5 in every state, so
+    the discriminator's reward alone must pull the policy there from an untrained actor's mean
+    action near 0. Tiny budgets: 1,500 steps off-policy, 20,480 for AIRL's PPO (its default budget
+    is 10x as well)."""
+    from idrl.train.airl import AIRLConfig, train_airl
+    from idrl.train.ppo import PPOConfig
+
+    if algo == "airl":
+        ppo = PPOConfig(hidden=(32, 32), num_steps=256, num_minibatches=4, update_epochs=4)
+        config = AIRLConfig(dataset=constant_expert_dataset, steps=20_480, eval_every=20_480, eval_episodes=1,
+                            checkpoint_every=20_480, disc_batch=64, ppo=ppo)  # fmt: skip
+        train_airl(config, tmp_path / "run", progress=False)
+    else:
+        adsac = ADSACConfig(hidden=(32, 32), learning_starts=200, batch_size=64, buffer_size=5000)
+        config = IDRLConfig(dataset=constant_expert_dataset, algo=algo, steps=1500, eval_every=1500, eval_episodes=1,
+                            checkpoint_every=1500, adsac=adsac, disc=TINY_DISC)  # fmt: skip
+        train_idrl(config, tmp_path / "run", progress=False)
+    policy = load_policy(tmp_path / "run" / "policy")
+    sampler = AugmentedSampler if policy.spec.observation == "augmented" else DelayedSampler
+    batch = sampler(load_dataset(constant_expert_dataset)).sample(256)
+    actions = policy.act((batch.x if policy.spec.observation == "augmented" else batch.obs).numpy())
+    assert actions.mean() > 0.75, actions.mean()  # over half the way from 0 to the expert's 1.5
