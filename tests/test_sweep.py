@@ -11,7 +11,16 @@ import yaml
 from idrl_cli.main import main
 from test_collect import refused
 
-from idrl.experiments.sweep import SweepSpec, _filed, cells, sweep
+from idrl.experiments.sweep import (
+    SweepProgress,
+    SweepReport,
+    SweepSpec,
+    _filed,
+    _run_dir,
+    cell_progress,
+    cells,
+    sweep,
+)
 from idrl.train.loop import default_run_dir
 
 TINY = {
@@ -72,6 +81,38 @@ def test_local_grid_runs_then_resumes_without_redoing(tmp_path: Path) -> None:
     again = sweep(spec, progress=False)
     assert again.done == [] and len(again.skipped) == 4
     assert {f: f.stat().st_mtime_ns for f in filed(spec)} == stamps  # nothing redone
+
+
+def test_the_bar_counts_cells_by_the_share_of_their_budget_done(capsys, tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    assert cell_progress(run) == 0.0  # nothing yet
+    run.mkdir()
+    (run / "config.json").write_text(json.dumps({"steps": 200}))
+    (run / "metrics.jsonl").write_text(
+        '{"step": 20, "a": 1}\n{"step": 50, "b": 2}\n{"step": 6'
+    )  # a line being written
+    assert cell_progress(run) == 0.25
+    (run / "config.json").write_text(json.dumps({"max_updates": 40}))  # bc's budget
+    assert cell_progress(run) == 1.0
+    (run / "config.json").write_text(json.dumps({"steps": 1000}))
+    (run / "result.json").write_text("{}")
+    assert cell_progress(run) == 1.0  # finished
+
+    spec = SweepSpec.load(write_spec(tmp_path))
+    todo = cells(spec)
+    first, second = (_run_dir(spec, c) for c in todo[:2])
+    for folder, step in ((first, 30), (second, 0)):
+        folder.mkdir(parents=True)
+        (folder / "config.json").write_text(json.dumps({"steps": 120}))
+        (folder / "metrics.jsonl").write_text(json.dumps({"step": step}) + "\n")
+    bar = SweepProgress(spec, todo, enabled=True)
+    assert bar.bar.n == 0.25  # a resumed cell's share counts from the start, not in the rate
+    (second / "metrics.jsonl").write_text(json.dumps({"step": 60}) + "\n")
+    bar.refresh(ended={todo[3]}, report=SweepReport(done=[todo[3].name]))
+    assert bar.bar.n == 0.25 + 0.5 + 1.0
+    assert bar.bar.postfix == "done=1 running=1 failed=0"  # only the cell that grew is running
+    bar.close()
+    assert "1.75/4 cells" in capsys.readouterr().err
 
 
 def test_ray_backend_runs_the_grid(tmp_path: Path) -> None:

@@ -11,7 +11,9 @@ pool, one torch thread per cell) and ``ray`` (one task per cell, `pip install id
 from __future__ import annotations
 
 import itertools
+import json
 import os
+import time
 import traceback
 from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -28,6 +30,7 @@ from idrl.train.loop import default_run_dir
 
 ALGOS = ("idrl", "idrl-noaux", "dac", "airl", "bc", "bc-aug")
 BACKENDS = ("local", "ray")
+POLL_S = 10.0  # how often the progress bar reads the running cells' folders
 
 
 @dataclass(frozen=True)
@@ -202,6 +205,57 @@ def _tuples(fields: dict[str, Any]) -> dict[str, Any]:
     return {k: tuple(v) if isinstance(v, list) else v for k, v in fields.items()}
 
 
+def cell_progress(folder: Path) -> float:
+    """The share of its budget a run in `folder` has done, 0 to 1: the last step in its metrics.jsonl
+    over the `steps` (bc: `max_updates`) of its config.json; 1 once it has a result.json; 0 while
+    either file is missing or unreadable (a line being written is skipped)."""
+    if (folder / "result.json").exists():
+        return 1.0
+    try:
+        config = json.loads((folder / "config.json").read_text())
+        budget = config.get("steps") or config.get("max_updates")
+        with open(folder / "metrics.jsonl", "rb") as f:
+            f.seek(max(0, f.seek(0, os.SEEK_END) - 8192))
+            lines = f.read().splitlines()
+    except (OSError, ValueError):
+        return 0.0
+    for line in reversed(lines):
+        try:
+            return min(1.0, max(0.0, json.loads(line)["step"] / budget))
+        except (ValueError, KeyError, TypeError, ZeroDivisionError):
+            continue
+    return 0.0
+
+
+class SweepProgress:
+    """The sweep's bar, in cells: a cell under way counts by the share of its budget done (read from
+    its run folder), so the rate and the ETA move between the ends of hours-long cells; a cell
+    counts as running while its share grew in the last `active_s` seconds."""
+
+    def __init__(self, spec: SweepSpec, todo: list[Cell], enabled: bool, active_s: float = 300.0) -> None:
+        self.spec, self.enabled, self.active_s = spec, enabled, active_s
+        self.share = {c: cell_progress(_run_dir(spec, c)) if enabled else 0.0 for c in todo}
+        self.grew = dict.fromkeys(todo, -active_s)  # time.monotonic() of each cell's last growth
+        self.bar = tqdm(total=len(todo), initial=sum(self.share.values()), unit="cell", desc="sweep",
+                        smoothing=0, disable=not enabled,
+                        bar_format="{desc}: {percentage:3.0f}%|{bar:20}| {n:.2f}/{total:.0f} cells [{elapsed}<{remaining}{postfix}]")  # fmt: skip
+
+    def refresh(self, ended: set[Cell], report: SweepReport) -> None:
+        if not self.enabled:
+            return
+        now = time.monotonic()
+        for cell, share in self.share.items():
+            new = 1.0 if cell in ended else max(share, cell_progress(_run_dir(self.spec, cell)))
+            if new > share:
+                self.share[cell], self.grew[cell] = new, now
+        running = sum(1 for c in self.share if c not in ended and now - self.grew[c] < self.active_s)
+        self.bar.update(sum(self.share.values()) - self.bar.n)
+        self.bar.set_postfix_str(f"done={len(report.done)} running={running} failed={len(report.failed)}")
+
+    def close(self) -> None:
+        self.bar.close()
+
+
 @dataclass
 class SweepReport:
     done: list[str] = field(default_factory=list)  # filed now
@@ -232,23 +286,23 @@ def sweep(
         return report
     prepare_datasets(spec, progress=progress)
     pool = (LocalBackend if backend == "local" else RayBackend)(spec, workers, address)
-    attempts = dict.fromkeys(todo, 0)
-    bar = tqdm(total=len(todo), unit="cell", desc="sweep", disable=not progress)
+    attempts, ended = dict.fromkeys(todo, 0), set()
+    bar = SweepProgress(spec, todo, progress)
     try:
-        running = {pool.submit(cell): cell for cell in todo}
-        while running:
-            for handle, error in pool.finished(list(running)):
-                cell = running.pop(handle)
+        pending = {pool.submit(cell): cell for cell in todo}
+        while pending:
+            for handle, error in pool.finished(list(pending), timeout=POLL_S):
+                cell = pending.pop(handle)
                 attempts[cell] += 1
                 if error is not None and attempts[cell] <= retries:
-                    running[pool.submit(cell)] = cell
+                    pending[pool.submit(cell)] = cell
                     continue
                 if error is None:
                     report.done.append(cell.name)
                 else:
                     report.failed[cell.name] = "".join(traceback.format_exception_only(error)).strip()
-                bar.update()
-                bar.set_postfix(done=len(report.done), running=len(running), failed=len(report.failed))
+                ended.add(cell)
+            bar.refresh(ended, report)
     finally:
         bar.close()
         pool.close()
@@ -265,8 +319,11 @@ class LocalBackend:
     def submit(self, cell: Cell) -> Future:
         return self.pool.submit(run_cell, self.spec, cell)
 
-    def finished(self, handles: list[Future]) -> Iterator[tuple[Future, BaseException | None]]:
-        done, _ = wait(handles, return_when=FIRST_COMPLETED)
+    def finished(
+        self, handles: list[Future], timeout: float
+    ) -> Iterator[tuple[Future, BaseException | None]]:
+        """The cells that end within `timeout` seconds (none, if none does)."""
+        done, _ = wait(handles, timeout=timeout, return_when=FIRST_COMPLETED)
         for future in done:
             yield future, future.exception()
 
@@ -294,8 +351,8 @@ class RayBackend:
     def submit(self, cell: Cell) -> Any:
         return self.task.remote(self.spec, cell)
 
-    def finished(self, handles: list[Any]) -> Iterator[tuple[Any, BaseException | None]]:
-        done, _ = self.ray.wait(handles, num_returns=1)
+    def finished(self, handles: list[Any], timeout: float) -> Iterator[tuple[Any, BaseException | None]]:
+        done, _ = self.ray.wait(handles, num_returns=1, timeout=timeout)
         for ref in done:
             try:
                 self.ray.get(ref)
