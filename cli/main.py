@@ -284,6 +284,7 @@ expert.add_command(eval_policy, "eval")
 @click.option("--teacher", "teacher_dir", required=True, type=click.Path(exists=True, file_okay=False))
 def expert_ship(run_dir: str, teacher_dir: str) -> None:
     """Evaluate a finished VDPO run on the report seeds and add it, with its card, to the zoo."""
+    from idrl.data.manifest import add_standard
     from idrl.experts.zoo import ship
 
     entry = ship(Path(run_dir), Path(teacher_dir))
@@ -291,6 +292,12 @@ def expert_ship(run_dir: str, teacher_dir: str) -> None:
     click.echo(
         f"shipped {entry.env_id} D={entry.delay}: {ev['return_mean']:.2f} +- {ev['return_std']:.2f} -> {entry.path}"
     )
+    standard, added = add_standard(entry.env_id, entry.delay)
+    if added:
+        click.echo(
+            f"added {standard.id} to the manifest; make it and record its checksum with "
+            f"`idrl datasets make {standard.id} --record`"
+        )
 
 
 @expert.command("report")

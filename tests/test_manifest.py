@@ -49,3 +49,15 @@ def test_expert_dataset_regenerates_identically(tmp_path: Path) -> None:
     assert recorded.expert_sha256 and recorded.checksum == first
     _, second, matches = make(entry.id, str(tmp_path / "b"), manifest=manifest, progress=False)
     assert matches is True and second == first
+
+
+def test_a_shipped_expert_gets_its_standard_dataset_entry_once(tmp_path: Path) -> None:
+    from idrl.data.manifest import add_standard
+
+    manifest = tmp_path / "manifest.json"
+    entry, added = add_standard("Hopper-v4", 5, manifest)
+    assert added and entry.id == "idrl/hopper-v4-d5-expert-v0" and entry.episodes == 1000
+    assert entry.checksum is None  # until `idrl datasets make ID --record`
+    write_manifest([replace(entry, checksum="sha256:1")], manifest)
+    again, added = add_standard("Hopper-v4", 5, manifest)
+    assert not added and again.checksum == "sha256:1" and len(read_manifest(manifest)) == 1

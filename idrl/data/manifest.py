@@ -78,6 +78,22 @@ def write_manifest(entries: list[ManifestEntry], path: Path | None = None) -> No
     tmp.replace(path)
 
 
+def add_standard(env_id: str, delay: int, path: Path | None = None) -> tuple[ManifestEntry, bool]:
+    """The standard dataset of a shipped expert (1,000 trajectories, seed 0), added to the manifest
+    unless it is there already (then it is left as it is); returns the entry and whether it was
+    added. Its checksum comes with `make(..., record=True)`."""
+    from idrl.data.format import default_dataset_id
+
+    dataset_id = default_dataset_id(env_id, delay, "expert")
+    entries = read_manifest(path)
+    for entry in entries:
+        if entry.id == dataset_id:
+            return entry, False
+    entry = ManifestEntry(id=dataset_id, env_id=env_id, delay=delay, episodes=1000)
+    write_manifest([*entries, entry], path)
+    return entry, True
+
+
 def find_entry(dataset_id: str, path: Path | None = None) -> ManifestEntry:
     entries = read_manifest(path)
     for entry in entries:
