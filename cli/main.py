@@ -23,6 +23,11 @@ def _command_line() -> str:
     return "idrl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
 
 
+threads_option = click.option(
+    "--threads", type=int, default=1, show_default=True, help="Torch threads (1 is fastest here)."
+)
+
+
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="idrl")
 def cli() -> None:
@@ -53,6 +58,7 @@ def cli() -> None:
 @click.option("--dataset-id", default=None, help="Dataset id [default: idrl/<task>-d<D>-<policy>-v0].")
 @click.option("--out", type=click.Path(file_okay=False), default=None, help="Minari root to write into.")
 @click.option("--force", is_flag=True, help="Replace an existing dataset with the same id.")
+@threads_option
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def collect(quiet: bool, **options: object) -> None:
     """Roll a policy out under an observation delay and write a Minari dataset."""
@@ -88,7 +94,7 @@ def collect(quiet: bool, **options: object) -> None:
 @click.option("--device", default="auto", show_default=True, help="auto (CUDA if available), cpu or cuda.")
 @click.option("--bf16", is_flag=True, help="bfloat16 autocast of the updates (parameters stay float32).")
 @click.option("--eval-every", type=int, default=None, help="[default: 5,000; airl 50,000]")
-@click.option("--threads", type=int, default=1, show_default=True, help="Torch threads (1 is fastest here).")
+@threads_option
 @click.option(
     "--out",
     type=click.Path(file_okay=False),
@@ -212,7 +218,7 @@ def expert() -> None:
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--eval-every", type=int, default=10_000, show_default=True)
 @click.option("--checkpoint-every", type=int, default=20_000, show_default=True)
-@click.option("--threads", type=int, default=1, show_default=True, help="Torch threads (1 is fastest here).")
+@threads_option
 @click.option(
     "--out",
     type=click.Path(file_okay=False),
@@ -240,7 +246,7 @@ def expert_teacher(env_id: str, out: str | None, resume: bool, quiet: bool, **op
 @click.option("--teacher-steps", type=int, default=None, help="Teacher steps [default: the task's budget].")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--eval-every", type=int, default=10_000, show_default=True)
-@click.option("--threads", type=int, default=1, show_default=True, help="Torch threads (1 is fastest here).")
+@threads_option
 @click.option("--root", type=click.Path(file_okay=False), default="runs/experts", show_default=True)
 @click.option("--resume", is_flag=True, help="Continue stopped runs from their checkpoints.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")

@@ -31,6 +31,7 @@ class CollectConfig:
     dataset_id: str | None = None  # None: the standard id for env, delay and policy
     out: str | None = None  # a Minari root to write into instead of the standard one
     force: bool = False
+    threads: int = 1  # torch threads for the policy: small batches run fastest on one, and alike everywhere
 
 
 @dataclass(frozen=True)
@@ -85,9 +86,14 @@ def collect(config: CollectConfig, progress: bool = True, command: str | None = 
         raise IdrlError(f"--n must be at least 1, got {config.n_episodes}")
     if config.num_envs < 1:
         raise IdrlError(f"--num-envs must be at least 1, got {config.num_envs}")
+    if config.threads < 1:
+        raise IdrlError(f"--threads must be at least 1, got {config.threads}")
     check_env_id(config.env_id)
     if config.dataset_id is not None:
         check_dataset_id(config.dataset_id)
+    import torch
+
+    torch.set_num_threads(config.threads)
     acting = resolve_policy(config)
     policy, pre_actions = acting.policy, acting.pre_actions
     dataset_id = check_dataset_id(
