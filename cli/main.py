@@ -175,6 +175,18 @@ def results_add(run_dir: str, results_dir: str) -> None:
     click.echo(f"filed {archive(Path(run_dir), Path(results_dir))}")
 
 
+@results.command("snapshot")
+@click.argument("run_dir", type=click.Path(exists=True, file_okay=False))
+@click.option(
+    "--results", "results_dir", type=click.Path(file_okay=False), default="results", show_default=True
+)
+def results_snapshot(run_dir: str, results_dir: str) -> None:
+    """File the curve so far of a run still under way under RESULTS/progress/ (validation seeds)."""
+    from idrl.experiments.report import snapshot
+
+    click.echo(f"filed {snapshot(Path(run_dir), Path(results_dir))}")
+
+
 @results.command("reference")
 @click.option("--env", "env_id", default="InvertedPendulum-v4", show_default=True)
 @click.option("--delay", type=int, required=True)
@@ -199,12 +211,14 @@ def results_reference(env_id: str, delay: int, results_dir: str) -> None:
 @click.option("--latex", type=click.Path(dir_okay=False), default="docs/results.tex", show_default=True)
 def report(results_dir: str, out: str, figures: str, latex: str) -> None:
     """Write the results tables, learning curves and LaTeX tables from the result files alone."""
-    from idrl.experiments.report import curves, render, render_latex
+    from idrl.experiments.report import curves, progress_curves, render, render_latex
 
     paths = curves(Path(results_dir), Path(figures))
-    Path(out).write_text(render(Path(results_dir), paths, relative_to=Path(out).parent))
+    under_way = progress_curves(Path(results_dir), Path(figures))
+    text = render(Path(results_dir), paths, relative_to=Path(out).parent, progress_figures=under_way)
+    Path(out).write_text(text)
     Path(latex).write_text(render_latex(Path(results_dir)))
-    click.echo(f"wrote {out}, {latex} and {len(paths)} figures in {figures}")
+    click.echo(f"wrote {out}, {latex} and {len(paths) + len(under_way)} figures in {figures}")
 
 
 @cli.group()

@@ -48,6 +48,8 @@ def test_missing_inputs(capsys, tmp_path: Path) -> None:
         match="no finished run",
     )
     refused(capsys, "datasets", "make", "idrl/not-standard-v0", match="not a standard dataset")
+    refused(capsys, "results", "snapshot", str(tmp_path / "run"), match="not a training run folder")
+    refused(capsys, "collect", "--threads", "0", match="--threads must be at least 1")
 
 
 def test_train_then_eval(capsys, dataset: str, tmp_path: Path) -> None:

@@ -328,6 +328,39 @@ def test_results_are_filed_and_reported(pendulum_dataset: str, tmp_path: Path) -
     assert "| InvertedPendulum-v4 | 5 |" in table and "oracle" in table
 
 
+def test_a_run_under_way_is_shown_apart_until_it_is_filed(pendulum_dataset: str, tmp_path: Path) -> None:
+    """A snapshot files the curve so far (validation seeds) and the report shows it in its own
+    section; filing the finished run replaces it. A run under way is one without result.json."""
+    from idrl.errors import IdrlError
+    from idrl.experiments.report import archive, progress_curves, render, snapshot
+
+    run = tmp_path / "runs" / "idrl" / "ds" / "n3-s0"
+    train_idrl(tiny(pendulum_dataset, 400), run, progress=False)
+    with pytest.raises(IdrlError, match="has finished"):
+        snapshot(run, tmp_path / "results")
+    finished = (run / "result.json").read_text()
+    (run / "result.json").unlink()
+    folder = snapshot(run, tmp_path / "results")
+    status = json.loads((folder / "progress.json").read_text())
+    assert (status["algo"], status["env_id"], status["delay"], status["n_traj"]) == (
+        "idrl",
+        "Pendulum-v1",
+        3,
+        3,
+    )
+    assert status["budget"] == 400 and status["latest_validation"]["step"] == 400
+    assert (folder / "metrics.jsonl").read_text() == (run / "metrics.jsonl").read_text()
+    figures = progress_curves(tmp_path / "results", tmp_path / "figures")
+    assert [f.name for f in figures] == ["progress-idrl-pendulum-v1-d3-n3-s0.png"]
+    text = render(tmp_path / "results", relative_to=tmp_path, progress_figures=figures)
+    assert "## Runs under way" in text and "| idrl | Pendulum-v1 | 3 | 3 | 0 | " in text
+    assert "![progress-idrl-pendulum-v1-d3-n3-s0](figures/progress-idrl-pendulum-v1-d3-n3-s0.png)" in text
+    assert "| idrl | Pendulum-v1 | 3 | 3 | 1 |" not in text  # not in the results table
+    (run / "result.json").write_text(finished)
+    archive(run, tmp_path / "results")
+    assert not folder.exists() and "## Runs under way" not in render(tmp_path / "results")
+
+
 def test_paper_layout_tables_and_aggregate_from_a_fixture_folder(tmp_path: Path) -> None:
     """Hand-made result files: the expected cells, the bold best, the normalised IQM and LaTeX."""
     from idrl.experiments.report import render, render_latex

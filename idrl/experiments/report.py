@@ -3,7 +3,10 @@
 `archive(run_dir, results_dir)` evaluates a finished run's final policy on the report seeds (never
 used for any choice during training) and copies what is needed to repeat and judge the run
 (config.json, result.json, metrics.jsonl (gzipped when large), the policy) into ``results/runs/...``, with the evaluation
-in ``eval.json``. `render(results_dir)` builds docs/results.md from those files alone.
+in ``eval.json``. `snapshot(run_dir, results_dir)` files the curve so far of a run still under way
+(a 1M-step run spans sessions) into ``results/progress/...``, shown apart and on the validation seeds
+only, until `archive` files the finished run and drops it. `render(results_dir)` builds
+docs/results.md from those files alone.
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ import json
 import os
 import shutil
 from collections import defaultdict
+from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +32,22 @@ from idrl.provenance import git_commit, hardware
 FILES = ("config.json", "result.json")
 METRICS = "metrics.jsonl"
 GZIP_ABOVE = 1_000_000  # bytes: a larger metrics.jsonl is filed gzipped (AIRL logs ~100k short episodes)
+PROGRESS = "progress"  # results/progress/<algo>/<dataset>/<cell>: snapshots of runs under way
+
+
+def _label(algo: str, config: dict) -> str:
+    """A run's row: its algorithm, with bfloat16 autocast runs apart (their learning-parity check)."""
+    return algo + "+bf16" if config.get("bf16") else algo
+
+
+def _copy_metrics(run_dir: Path, dst: Path) -> None:
+    """metrics.jsonl into dst, gzipped when large; complete lines only (a live run may be writing)."""
+    text = (run_dir / METRICS).read_text()
+    text = text[: text.rfind("\n") + 1]
+    if len(text) > GZIP_ABOVE:
+        (dst / f"{METRICS}.gz").write_bytes(gzip.compress(text.encode(), mtime=0))
+    else:
+        (dst / METRICS).write_text(text)
 
 
 def archive(run_dir: Path, results_dir: Path) -> Path:
@@ -37,9 +57,7 @@ def archive(run_dir: Path, results_dir: Path) -> Path:
         raise IdrlError(f"{run_dir} holds no finished run (no result.json): finish it with --resume first")
     result = json.loads((run_dir / "result.json").read_text())
     policy = load_policy(run_dir / "policy")
-    algo = result.get("algo", policy.spec.name)
-    if json.loads((run_dir / "config.json").read_text()).get("bf16"):
-        algo += "+bf16"  # its own row: the learning-parity check of bfloat16 autocast
+    algo = _label(result.get("algo", policy.spec.name), json.loads((run_dir / "config.json").read_text()))
     target = Path(results_dir) / "runs" / algo / run_dir.parent.name / run_dir.name
     evaluation = {**evaluate_policy(policy), "git_commit": git_commit(), "hardware": hardware()}
     best = (
@@ -50,16 +68,63 @@ def archive(run_dir: Path, results_dir: Path) -> Path:
     with atomic_dir(target, replace=True) as tmp:
         for name in FILES:
             shutil.copy2(run_dir / name, tmp / name)
-        metrics = run_dir / METRICS
-        if metrics.stat().st_size > GZIP_ABOVE:
-            with open(metrics, "rb") as src, gzip.open(tmp / f"{METRICS}.gz", "wb") as dst:
-                shutil.copyfileobj(src, dst)
-        else:
-            shutil.copy2(metrics, tmp / METRICS)
+        _copy_metrics(run_dir, tmp)
         for folder in ("policy", "best"):
             if (run_dir / folder).is_dir():
                 shutil.copytree(run_dir / folder, tmp / folder)
         (tmp / "eval.json").write_text(json.dumps(evaluation, indent=2) + "\n")
+    shutil.rmtree(
+        Path(results_dir) / PROGRESS / target.relative_to(Path(results_dir) / "runs"), ignore_errors=True
+    )
+    return target
+
+
+def snapshot(run_dir: Path, results_dir: Path) -> Path:
+    """File the config and curve so far of a run still under way; return the folder.
+
+    ``progress.json`` says how far it got (its last logged step against its budget, the latest and
+    best validation returns), the dataset's expert return, and the commit and hardware it ran on.
+    Returns are on the validation seeds: a snapshot is never a result; `archive` makes one."""
+    run_dir = Path(run_dir)
+    if (run_dir / "result.json").exists():
+        raise IdrlError(f"{run_dir} has finished: file it with `idrl results add {run_dir}` instead")
+    if not (run_dir / "config.json").exists() or not (run_dir / METRICS).exists():
+        raise IdrlError(f"{run_dir} is not a training run folder (no config.json and metrics.jsonl)")
+    from idrl.data.loader import read_metadata, resolve_dataset
+
+    config = json.loads((run_dir / "config.json").read_text())
+    if "algo" in config:
+        algo = config["algo"]
+    elif "ppo" in config:
+        algo = "airl"
+    else:
+        raise IdrlError(f"{run_dir} is an offline run (bc): it finishes in minutes; file it when done")
+    _, meta = read_metadata(*resolve_dataset(config.get("dataset_path") or config["dataset"]))
+    target = Path(results_dir) / PROGRESS / _label(algo, config) / run_dir.parent.name / run_dir.name
+    with atomic_dir(target, replace=True) as tmp:
+        shutil.copy2(run_dir / "config.json", tmp / "config.json")
+        _copy_metrics(run_dir, tmp)
+        steps, values = _curve(tmp)
+        if not len(steps):
+            raise IdrlError(f"{run_dir} has no validation evaluation yet: snapshot it after its first one")
+        rows = [json.loads(line) for line in _metrics_text(tmp).splitlines()]
+        status = {
+            "algo": _label(algo, config),
+            "env_id": meta.env_id,
+            "delay": meta.delay,
+            "n_traj": config.get("n_traj") or meta.num_episodes,
+            "seed": config["seed"],
+            "step": max(r["step"] for r in rows),
+            "budget": config["steps"],
+            "latest_validation": {"step": int(steps[-1]), "return": float(values[-1])},
+            "best_validation": {"step": int(steps[values.argmax()]), "return": float(values.max())},
+            "expert_return": meta.return_mean,
+            "run_dir": run_dir.as_posix(),
+            "git_commit": git_commit(),
+            "hardware": hardware(),
+            "taken_at": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        }
+        (tmp / "progress.json").write_text(json.dumps(status, indent=2) + "\n")
     return target
 
 
@@ -120,13 +185,16 @@ def _groups(results_dir: Path) -> dict[tuple, list[dict]]:
     return groups
 
 
-def _curve(folder: Path) -> tuple[np.ndarray, np.ndarray]:
-    """(steps, validation return) of one run, from its metrics.jsonl (or metrics.jsonl.gz)."""
+def _metrics_text(folder: Path) -> str:
     packed = folder / f"{METRICS}.gz"
-    text = (
+    return (
         gzip.decompress(packed.read_bytes()).decode() if packed.exists() else (folder / METRICS).read_text()
     )
-    rows = [json.loads(line) for line in text.splitlines()]
+
+
+def _curve(folder: Path) -> tuple[np.ndarray, np.ndarray]:
+    """(steps, validation return) of one run, from its metrics.jsonl (or metrics.jsonl.gz)."""
+    rows = [json.loads(line) for line in _metrics_text(folder).splitlines()]
     points = [(r["step"], r["eval/return"]) for r in rows if "eval/return" in r]
     return np.array([p[0] for p in points]), np.array([p[1] for p in points])
 
@@ -190,6 +258,79 @@ def curves(results_dir: Path, figures_dir: Path) -> list[Path]:
     return paths
 
 
+def under_way(results_dir: Path) -> list[tuple[Path, dict]]:
+    """The snapshots (folder, progress.json) of runs not filed yet, in a stable order."""
+    results_dir = Path(results_dir)
+    found = []
+    for status in sorted(results_dir.glob(f"{PROGRESS}/*/*/*/progress.json")):
+        folder = status.parent
+        if not (results_dir / "runs" / folder.relative_to(results_dir / PROGRESS) / "eval.json").exists():
+            found.append((folder, json.loads(status.read_text())))
+    return found
+
+
+def progress_curves(results_dir: Path, figures_dir: Path) -> list[Path]:
+    """One PNG per run under way: its validation return so far on an axis to its whole budget, with
+    the dataset's expert return and the paper's figure for the same cell, when it has one."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = []
+    for folder, status in under_way(results_dir):
+        steps, values = _curve(folder)
+        fig, ax = plt.subplots(figsize=(6.4, 4.0))
+        ax.plot(steps, values, color=COLORS.get(status["algo"], "C7"), marker=".", label=status["algo"])
+        ax.axhline(status["expert_return"], ls=":", lw=1, color="grey", label="dataset's expert")
+        paper = paper_row(status["algo"], status["env_id"], status["delay"], status["n_traj"])
+        if paper is not None:
+            (mean, _), n = paper
+            ax.axhline(
+                mean, ls="--", lw=1, color="black", label=f"paper's {status['algo']} (final, {n} demos)"
+            )
+        ax.set_xlim(0, status["budget"])
+        ax.set(xlabel="environment steps", ylabel="validation return (10 episodes)",
+               title=f"{status['env_id']}, delay {status['delay']}, {status['n_traj']} demonstrations, "
+                     f"seed {status['seed']}: under way")  # fmt: skip
+        ax.legend(fontsize=7, loc="best")
+        fig.tight_layout()
+        name = f"progress-{status['algo']}-{status['env_id'].lower()}-d{status['delay']}-n{status['n_traj']}-s{status['seed']}.png"
+        path = Path(figures_dir) / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def _under_way_lines(results_dir: Path, figures: list[Path], base: Path) -> list[str]:
+    runs = under_way(results_dir)
+    if not runs:
+        return []
+    lines = ["", "## Runs under way", "",
+             "Snapshots of runs not finished yet (`idrl results snapshot RUN_DIR`), apart from the results",
+             "above: their returns are on the validation seeds during training, not the report seeds, and a",
+             "run becomes a result only when `idrl results add` files it finished. Each folder holds the",
+             "run's config and metrics so far; the run resumes from its checkpoint with `--resume`.", "",
+             "| algorithm | task | delay | demos | seed | steps done / budget | latest validation return | "
+             "best validation return | expert | paper | snapshot |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"]  # fmt: skip
+    for folder, s in runs:
+        paper = paper_row(s["algo"], s["env_id"], s["delay"], s["n_traj"])
+        cited = "-" if paper is None else f"{paper[0][0]:.2f} +- {paper[0][1]:.2f}"
+        latest, best = s["latest_validation"], s["best_validation"]
+        lines.append(
+            f"| {s['algo']} | {s['env_id']} | {s['delay']} | {s['n_traj']} | {s['seed']} | "
+            f"{s['step']:,} / {s['budget']:,} | {latest['return']:.2f} (step {latest['step']:,}) | "
+            f"{best['return']:.2f} (step {best['step']:,}) | {s['expert_return']:.2f} | {cited} | "
+            f"`{folder.as_posix()}`, {s['taken_at'][:10]}, commit `{(s['git_commit'] or '-')[:10]}` |"
+        )
+    lines.append("")
+    lines += [f"![{p.stem}]({os.path.relpath(p, base)})" for p in figures]
+    return lines
+
+
 def _references(results_dir: Path) -> list[dict]:
     references = [json.loads(p.read_text()) for p in Path(results_dir).glob("reference/*.json")]
     return sorted(references, key=lambda r: (r["env_id"], r["delay"]))
@@ -200,8 +341,14 @@ def render_latex(results_dir: Path) -> str:
     return tables.latex(_groups(results_dir))
 
 
-def render(results_dir: Path, figures: list[Path] | None = None, relative_to: Path | None = None) -> str:
-    """docs/results.md: one row per (algorithm, task, delay, demonstrations), mean and std over seeds."""
+def render(
+    results_dir: Path,
+    figures: list[Path] | None = None,
+    relative_to: Path | None = None,
+    progress_figures: list[Path] | None = None,
+) -> str:
+    """docs/results.md: one row per (algorithm, task, delay, demonstrations), mean and std over seeds;
+    then the runs under way, apart."""
     groups = _groups(results_dir)
     lines = [
         "# Results",
@@ -258,12 +405,13 @@ def render(results_dir: Path, figures: list[Path] | None = None, relative_to: Pa
                 for k in ("random", "zero-action", "oracle")
             ]
             lines.append(f"| {r['env_id']} | {r['delay']} | {' | '.join(cells)} |")
+    base = Path(relative_to) if relative_to else Path(".")
     if figures:
         lines += ["", "## Learning curves", "",
                   "Validation return during training (mean over seeds, band from the lowest to the highest seed);",
                   "dashed: offline methods at their final return; dotted: the reference rows.", ""]  # fmt: skip
-        base = Path(relative_to) if relative_to else Path(".")
         lines += [f"![{p.stem}]({os.path.relpath(p, base)})" for p in figures]
+    lines += _under_way_lines(results_dir, progress_figures or [], base)
     variants = sorted(p.parent for p in Path(results_dir).glob("variants/*/README.md"))
     if variants:
         lines += ["", "## Variants", "",
