@@ -23,6 +23,9 @@ def _command_line() -> str:
     return "idrl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
 
 
+results_option = click.option(
+    "--results", "results_dir", type=click.Path(file_okay=False), default="results", show_default=True
+)
 threads_option = click.option(
     "--threads", type=int, default=1, show_default=True, help="Torch threads (1 is fastest here)."
 )
@@ -165,9 +168,7 @@ def results() -> None:
 
 @results.command("add")
 @click.argument("run_dir", type=click.Path(exists=True, file_okay=False))
-@click.option(
-    "--results", "results_dir", type=click.Path(file_okay=False), default="results", show_default=True
-)
+@results_option
 def results_add(run_dir: str, results_dir: str) -> None:
     """Evaluate a finished run on the report seeds and file it under RESULTS/runs/."""
     from idrl.experiments.report import archive
@@ -177,9 +178,7 @@ def results_add(run_dir: str, results_dir: str) -> None:
 
 @results.command("snapshot")
 @click.argument("run_dir", type=click.Path(exists=True, file_okay=False))
-@click.option(
-    "--results", "results_dir", type=click.Path(file_okay=False), default="results", show_default=True
-)
+@results_option
 def results_snapshot(run_dir: str, results_dir: str) -> None:
     """File the curve so far of a run still under way under RESULTS/progress/ (validation seeds)."""
     from idrl.experiments.report import snapshot
@@ -190,9 +189,7 @@ def results_snapshot(run_dir: str, results_dir: str) -> None:
 @results.command("reference")
 @click.option("--env", "env_id", default="InvertedPendulum-v4", show_default=True)
 @click.option("--delay", type=int, required=True)
-@click.option(
-    "--results", "results_dir", type=click.Path(file_okay=False), default="results", show_default=True
-)
+@results_option
 def results_reference(env_id: str, delay: int, results_dir: str) -> None:
     """Uniform-random and zero-action returns of a delayed task, as a result file."""
     from idrl.delay import check_delay
