@@ -359,10 +359,23 @@ _root_option = click.option(
 
 @datasets.command("list")
 @_root_option
-def datasets_list(root: str | None) -> None:
+@click.option("--standard", is_flag=True, help="The manifest's standard datasets, made here or not.")
+def datasets_list(root: str | None, standard: bool) -> None:
     """The idrl datasets under the Minari root."""
     from idrl.data.catalog import list_datasets
 
+    if standard:
+        from idrl.data.manifest import standard_status
+
+        click.echo(f"{'id':50s} {'env':22s} {'D':>3s} {'episodes':>8s} {'checksum':>9s} {'here':>5s}")
+        for entry, here in standard_status(root):
+            recorded = "recorded" if entry.checksum else "-"
+            click.echo(
+                f"{entry.id:50s} {entry.env_id:22s} {entry.delay:3d} {entry.episodes:8d} {recorded:>9s} "
+                f"{'yes' if here else 'no':>5s}"
+            )
+        click.echo("make one with `idrl datasets make ID`")
+        return
     rows = list_datasets(root)
     if not rows:
         click.echo("no idrl datasets; make one with `idrl collect`")

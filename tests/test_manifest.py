@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from idrl.data.manifest import ManifestEntry, make, read_manifest, write_manifest
+from idrl.data.manifest import ManifestEntry, make, read_manifest, standard_status, write_manifest
 from idrl.errors import IdrlError
 
 
@@ -28,6 +28,9 @@ def test_make_records_then_reproduces_the_checksum(tmp_path: Path) -> None:
     assert matches is False
     with pytest.raises(IdrlError, match="not a standard dataset"):
         make("idrl/unknown-v0", manifest=manifest)
+    made = [(e.id, here) for e, here in standard_status(str(tmp_path / "a"), manifest)]
+    assert made == [(entry.id, True)]
+    assert [here for _, here in standard_status(str(tmp_path / "empty"), manifest)] == [False]
 
 
 def test_shipped_manifest_parses() -> None:

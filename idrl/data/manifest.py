@@ -94,6 +94,15 @@ def add_standard(env_id: str, delay: int, path: Path | None = None) -> tuple[Man
     return entry, True
 
 
+def standard_status(root: str | None = None, path: Path | None = None) -> list[tuple[ManifestEntry, bool]]:
+    """Each standard dataset with whether it is under the Minari root already (else `make` it)."""
+    from idrl.data.loader import METADATA_FILE
+    from idrl.data.writer import dataset_root
+
+    base = dataset_root(root)
+    return [(e, (base / e.id / "data" / METADATA_FILE).is_file()) for e in read_manifest(path)]
+
+
 def find_entry(dataset_id: str, path: Path | None = None) -> ManifestEntry:
     entries = read_manifest(path)
     for entry in entries:
