@@ -368,7 +368,8 @@ class RayBackend:
 def describe(spec: SweepSpec) -> str:
     """The spec as the sweep reads it (for --dry-run), and its cells."""
     plain = {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(spec).items()}
-    lines = [yaml.safe_dump(plain, sort_keys=False).rstrip(), f"# {len(cells(spec))} cells:"]
+    n = len(cells(spec))
+    lines = [yaml.safe_dump(plain, sort_keys=False).rstrip(), f"# {n} cell{'' if n == 1 else 's'}:"]
     return "\n".join(
         lines + [f"#   {c.name}{' (filed)' if _filed(spec, c).exists() else ''}" for c in cells(spec)]
     )
