@@ -181,5 +181,8 @@ def test_ctrl_c_stops_a_live_sweep_and_the_next_one_resumes(tmp_path: Path) -> N
     assert not (folder / "result.json").exists()
     stopped_at = torch.load(folder / "checkpoint.pt", weights_only=True)["step"]
     assert 0 < stopped_at < 600 and stopped_at % 200 == 0  # at an episode's end (Pendulum-v1: 200 steps)
+    shown = Path(spec.results) / "progress" / folder.relative_to(spec.runs)  # its curve so far, filed
+    assert json.loads((shown / "progress.json").read_text())["step"] == stopped_at
     report = sweep(spec, progress=False)
     assert report.done == [cell.name] and json.loads((folder / "result.json").read_text())["steps"] == 600
+    assert not shown.exists()  # filing the finished cell removed its snapshot

@@ -10,6 +10,7 @@ pool, one torch thread per cell) and ``ray`` (one task per cell, `pip install id
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import json
 import os
@@ -179,14 +180,20 @@ def run_cell(spec: SweepSpec, cell: Cell) -> str:
     import torch
 
     from idrl import interrupt
-    from idrl.experiments.report import archive
+    from idrl.experiments.report import archive, snapshot
 
     interrupt.install(clear=False)  # Ctrl-C reaches the workers too: each checkpoints at its episode's end
     torch.set_num_threads(1)
     folder = _run_dir(spec, cell)
     if not (folder / "result.json").exists():
         train, config = cell_run(spec, cell)  # bc writes no checkpoint, so it always starts afresh
-        train(config, folder, resume=(folder / "checkpoint.pt").exists(), progress=False)
+        try:
+            train(config, folder, resume=(folder / "checkpoint.pt").exists(), progress=False)
+        except KeyboardInterrupt:
+            if cell.algo not in ("bc", "bc-aug") and (folder / "checkpoint.pt").exists():
+                with contextlib.suppress(IdrlError):  # no evaluation yet: nothing to show
+                    snapshot(folder, Path(spec.results))  # its curve so far, for the report
+            raise
     return str(archive(folder, Path(spec.results)))
 
 
