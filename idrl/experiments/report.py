@@ -100,16 +100,17 @@ def snapshot(run_dir: Path, results_dir: Path) -> Path:
     else:
         raise IdrlError(f"{run_dir} is an offline run (bc): it finishes in minutes; file it when done")
     _, meta = read_metadata(*resolve_dataset(config.get("dataset_path") or config["dataset"]))
-    target = Path(results_dir) / PROGRESS / _label(algo, config) / run_dir.parent.name / run_dir.name
+    label = _label(algo, config)
+    target = Path(results_dir) / PROGRESS / label / run_dir.parent.name / run_dir.name
     with atomic_dir(target, replace=True) as tmp:
         shutil.copy2(run_dir / "config.json", tmp / "config.json")
         _copy_metrics(run_dir, tmp)
-        steps, values = _curve(tmp)
+        rows = _rows(tmp)
+        steps, values = _curve(tmp, rows)
         if not len(steps):
             raise IdrlError(f"{run_dir} has no validation evaluation yet: snapshot it after its first one")
-        rows = [json.loads(line) for line in _metrics_text(tmp).splitlines()]
         status = {
-            "algo": _label(algo, config),
+            "algo": label,
             "env_id": meta.env_id,
             "delay": meta.delay,
             "n_traj": config.get("n_traj") or meta.num_episodes,
@@ -192,9 +193,14 @@ def _metrics_text(folder: Path) -> str:
     )
 
 
-def _curve(folder: Path) -> tuple[np.ndarray, np.ndarray]:
-    """(steps, validation return) of one run, from its metrics.jsonl (or metrics.jsonl.gz)."""
-    rows = [json.loads(line) for line in _metrics_text(folder).splitlines()]
+def _rows(folder: Path) -> list[dict]:
+    return [json.loads(line) for line in _metrics_text(folder).splitlines()]
+
+
+def _curve(folder: Path, rows: list[dict] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(steps, validation return) of one run, from its metrics.jsonl (or metrics.jsonl.gz), or from
+    its rows when the caller has read them already."""
+    rows = _rows(folder) if rows is None else rows
     points = [(r["step"], r["eval/return"]) for r in rows if "eval/return" in r]
     return np.array([p[0] for p in points]), np.array([p[1] for p in points])
 
