@@ -268,26 +268,17 @@ def expert_train(
     """Train the task's teacher (once, shared by all delays) and the VDPO expert for DELAY."""
     from idrl.delay import check_delay
     from idrl.envs import check_env_id
-    from idrl.experts.teacher import TeacherConfig, train_teacher
-    from idrl.experts.vdpo import VDPOConfig, train_vdpo
+    from idrl.experts.teacher import TeacherConfig
+    from idrl.experts.vdpo import VDPOConfig, train_expert
 
     check_env_id(env_id)
     check_delay(delay)
-    task_dir = Path(root) / env_id.lower()
-    teacher_dir = task_dir / f"teacher-s{seed}"
-    if not (teacher_dir / "result.json").exists():
-        teacher = TeacherConfig(
-            env_id=env_id, steps=teacher_steps, seed=seed, eval_every=eval_every, threads=threads
-        )
-        train_teacher(
-            teacher, teacher_dir, resume=(teacher_dir / "checkpoint.pt").exists(), progress=not quiet
-        )
-    run_dir = task_dir / f"vdpo-d{delay}-s{seed}"
-    config = VDPOConfig(
-        env_id=env_id, delay=delay, teacher=str(teacher_dir / "best"), steps=steps, seed=seed,
-        eval_every=eval_every, threads=threads,
-    )  # fmt: skip
-    result = train_vdpo(config, run_dir, resume=resume, progress=not quiet)
+    teacher = TeacherConfig(
+        env_id=env_id, steps=teacher_steps, seed=seed, eval_every=eval_every, threads=threads
+    )
+    config = VDPOConfig(env_id=env_id, delay=delay, teacher="", steps=steps, seed=seed, eval_every=eval_every,
+                        threads=threads)  # fmt: skip
+    run_dir, result = train_expert(teacher, config, Path(root), resume=resume, progress=not quiet)
     click.echo(
         f"vdpo {env_id} D={delay}: validation return {result['final_validation_return']:.1f} -> {run_dir}"
     )

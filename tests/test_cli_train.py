@@ -22,21 +22,34 @@ def dataset() -> str:
         (["--steps", "0"], "--steps must be a positive integer"),
         (["--eval-every", "0"], "--eval-every must be a positive integer"),
         (["--n-traj", "0"], "--n-traj must be between 1 and 3"),
+        (["--n-traj", "4", "--algo", "dac"], "--n-traj must be between 1 and 3"),
+        (["--n-traj", "4", "--algo", "airl"], "--n-traj must be between 1 and 3"),
+        (["--n-traj", "4", "--algo", "bc"], "--n-traj must be between 1 and 3"),
         (["--aux-delay", "5"], "--aux-delay must lie in"),
         (["--device", "tpu"], "--device must be"),
+        (["--threads", "0"], "--threads must be at least 1"),
+        (["--threads", "0", "--algo", "bc"], "--threads must be at least 1"),
         (["--resume"], "nothing to resume"),
     ],
 )
 def test_bad_train_input(capsys, dataset: str, tmp_path: Path, args: list[str], match: str) -> None:
     out = tmp_path / "run"
     refused(capsys, "train", "--dataset", dataset, "--out", str(out), "--quiet", *args, match=match)
-    assert not (out / "checkpoint.pt").exists() and not (out / "result.json").exists()
+    assert not out.exists()
 
 
 def test_missing_inputs(capsys, tmp_path: Path) -> None:
     refused(capsys, "train", "--dataset", "idrl/never-made-v0", match="no dataset idrl/never-made-v0")
     refused(capsys, "eval", "--policy", str(tmp_path / "nothing"), match="no policy at")
     refused(capsys, "expert", "train", "--delay", "-2", match="non-negative integer")
+    root = tmp_path / "experts"
+    for args, match in (
+        (["--steps", "0"], "--steps must be a positive integer"),  # the VDPO budget, before the teacher
+        (["--teacher-steps", "0"], "--steps must be a positive integer"),
+        (["--threads", "0"], "--threads must be at least 1"),
+    ):
+        refused(capsys, "expert", "train", "--delay", "2", "--root", str(root), *args, match=match)
+    assert not root.exists()
     (tmp_path / "run").mkdir()
     refused(
         capsys,

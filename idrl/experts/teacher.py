@@ -98,14 +98,19 @@ class SACAgent:
         self.replay.load_state_dict(state["replay"])
 
 
-def train_teacher(config: TeacherConfig, run_dir: Path, resume: bool = False, progress: bool = True) -> dict:
-    """Train (or resume) a teacher in `run_dir`; returns the result written to result.json."""
-    run_dir = Path(run_dir)
-    loop = LoopConfig(
+def teacher_loop(config: TeacherConfig) -> LoopConfig:
+    """The teacher's loop: delay-free, on the true state (`IdrlError` on a bad budget or period)."""
+    return LoopConfig(
         env_id=config.env_id, delay=0, observation="delayed", pre_actions="zeros", steps=config.total_steps,
         seed=config.seed, eval_every=config.eval_every, eval_episodes=config.eval_episodes,
         checkpoint_every=config.checkpoint_every,
     )  # fmt: skip
+
+
+def train_teacher(config: TeacherConfig, run_dir: Path, resume: bool = False, progress: bool = True) -> dict:
+    """Train (or resume) a teacher in `run_dir`; returns the result written to result.json."""
+    run_dir = Path(run_dir)
+    loop = teacher_loop(config)
     prepare_run_dir(run_dir, config, resume)
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)

@@ -22,7 +22,7 @@ This implementation, and where it departs from the reference code (see docs/expe
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -33,10 +33,10 @@ from torch import nn
 from idrl.delay import augmented_space, check_delay
 from idrl.envs import task_spaces
 from idrl.errors import IdrlError
-from idrl.experts.teacher import actor_spec
+from idrl.experts.teacher import TeacherConfig, actor_spec, teacher_loop, train_teacher
 from idrl.nets import SquashedGaussianActor
 from idrl.policy import ActorPolicy, PolicySpec, load_policy
-from idrl.train.loop import LoopConfig, prepare_run_dir, run_loop
+from idrl.train.loop import LoopConfig, check_threads, prepare_run_dir, run_loop
 from idrl.train.updates import gradient_step
 
 
@@ -138,18 +138,23 @@ class VDPOAgent:
         self.x[: self.size], self.targets[: self.size] = state["x"].numpy(), state["targets"].numpy()
 
 
-def train_vdpo(config: VDPOConfig, run_dir: Path, resume: bool = False, progress: bool = True) -> dict:
-    """Distil (or resume distilling) the delayed expert for (task, delay) in `run_dir`."""
+def vdpo_loop(config: VDPOConfig) -> LoopConfig:
+    """The distillation's loop in the delayed environment (`IdrlError` on a bad budget or period)."""
     check_delay(config.delay)
-    teacher = load_policy(config.teacher)
-    if teacher.spec.env_id != config.env_id or teacher.spec.delay != 0:
-        raise IdrlError(f"{config.teacher} is not a delay-free teacher for {config.env_id}")
-    run_dir = Path(run_dir)
-    loop = LoopConfig(
+    return LoopConfig(
         env_id=config.env_id, delay=config.delay, observation="augmented", pre_actions="zeros", steps=config.steps,
         seed=config.seed, eval_every=config.eval_every, eval_episodes=config.eval_episodes,
         checkpoint_every=config.checkpoint_every, log_every=config.update_every,
     )  # fmt: skip
+
+
+def train_vdpo(config: VDPOConfig, run_dir: Path, resume: bool = False, progress: bool = True) -> dict:
+    """Distil (or resume distilling) the delayed expert for (task, delay) in `run_dir`."""
+    teacher = load_policy(config.teacher)
+    if teacher.spec.env_id != config.env_id or teacher.spec.delay != 0:
+        raise IdrlError(f"{config.teacher} is not a delay-free teacher for {config.env_id}")
+    run_dir = Path(run_dir)
+    loop = vdpo_loop(config)
     prepare_run_dir(run_dir, config, resume)
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
@@ -162,3 +167,24 @@ def train_vdpo(config: VDPOConfig, run_dir: Path, resume: bool = False, progress
     )
     agent = VDPOAgent(config, teacher, spec, obs_dim)
     return run_loop(agent, loop, run_dir, resume, progress, desc=f"vdpo {config.env_id} D={config.delay}")
+
+
+def train_expert(
+    teacher: TeacherConfig, vdpo: VDPOConfig, root: Path, resume: bool = False, progress: bool = True
+) -> tuple[Path, dict]:
+    """`idrl expert train`: the task's teacher in root/<task>/teacher-s<seed> (trained, or resumed
+    from its checkpoint, unless finished), then the VDPO expert in root/<task>/vdpo-d<D>-s<seed>
+    distilled from its best policy (`vdpo.teacher` is set here). Both configs are checked before
+    either trains, so a bad VDPO option fails at once, not after hours of teacher training."""
+    task_dir = Path(root) / teacher.env_id.lower()
+    teacher_dir = task_dir / f"teacher-s{teacher.seed}"
+    vdpo = replace(vdpo, teacher=str(teacher_dir / "best"))
+    teacher_loop(teacher)  # each raises IdrlError on a bad option
+    vdpo_loop(vdpo)
+    check_threads(vdpo.threads)
+    if not (teacher_dir / "result.json").exists():
+        train_teacher(
+            teacher, teacher_dir, resume=(teacher_dir / "checkpoint.pt").exists(), progress=progress
+        )
+    run_dir = task_dir / f"vdpo-d{vdpo.delay}-s{vdpo.seed}"
+    return run_dir, train_vdpo(vdpo, run_dir, resume=resume, progress=progress)

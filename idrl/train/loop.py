@@ -146,12 +146,21 @@ def _with_defaults(saved: dict[str, Any], defaults: dict[str, Any]) -> dict[str,
     return out
 
 
+def check_threads(threads: int) -> int:
+    """`threads`, or `IdrlError` unless it is a positive integer (torch's own error is a traceback)."""
+    if not isinstance(threads, int) or threads < 1:
+        raise IdrlError(f"--threads must be at least 1, got {threads!r}")
+    return threads
+
+
 def prepare_run_dir(run_dir: Path, config: Any, resume: bool, **extra: Any) -> None:
-    """Refuse to clobber a run or to resume a different one; write config.json (`config` and `extra`).
+    """Refuse a bad thread count, to clobber a run or to resume a different one; write config.json
+    (`config` and `extra`).
 
     A run saved before a config field existed resumes as long as the field keeps its default value
     (what the run had); only `steps` may differ otherwise.
     """
+    check_threads(getattr(config, "threads", 1))
     ckpt = run_dir / "checkpoint.pt"
     config_json = json.loads(
         json.dumps({**dataclasses.asdict(config), **extra})
@@ -288,10 +297,11 @@ def start_imitation(
         steps=config.steps, seed=config.seed, eval_every=config.eval_every, eval_episodes=config.eval_episodes,
         checkpoint_every=config.checkpoint_every,
     )  # fmt: skip
+    episodes = choose_episodes(data.num_episodes, config.n_traj, seed=config.seed)  # before the folder
     prepare_run_dir(run_dir, config, resume, dataset_path=str(data.path))
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
-    return loop, choose_episodes(data.num_episodes, config.n_traj, seed=config.seed)
+    return loop, episodes
 
 
 def run_imitation(
