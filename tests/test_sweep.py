@@ -140,6 +140,13 @@ def test_bad_specs_are_refused(capsys, tmp_path: Path) -> None:
     refused(capsys, "sweep", str(bad), match="unknown keys algo")
     bad.write_text("tasks: [Pendulum-v1]\ndelays: [2]\nalgos: [gail]\n")
     refused(capsys, "sweep", str(bad), match="unknown algos gail")
+    for grid, match in [("tasks: [Nope-v9]\ndelays: [2]", "unknown environment 'Nope-v9'"),
+                        ("tasks: [Pendulum-v1]\ndelays: [-1]", "delay must be a non-negative integer"),
+                        ("tasks: [Pendulum-v1]\ndelays: [2]\ndemos: [0]", "demos must be positive integers"),
+                        ("tasks: [Pendulum-v1]\ndelays: [2]\nseeds: [-1]", "seeds must be non-negative"),
+                        ("tasks: [Pendulum-v1\n", "is not valid YAML: expected ',' or ']'")]:  # fmt: skip
+        bad.write_text(grid + "\n")
+        refused(capsys, "sweep", str(bad), "--dry-run", match=match)
     for settings, match in [("idrl: {bogus: 1}", "unexpected keyword argument 'bogus'"),
                             ("idrl: {disc: {form: nope}}", "disc.form must be airl or logit"),
                             ("idrl: {disc: 5}", "disc must be a mapping of DiscriminatorConfig fields"),

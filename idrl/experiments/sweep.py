@@ -26,6 +26,8 @@ from typing import Any
 import yaml
 from tqdm import tqdm
 
+from idrl.delay import check_delay
+from idrl.envs import check_env_id
 from idrl.errors import IdrlError
 from idrl.train.loop import default_run_dir
 
@@ -59,8 +61,14 @@ class SweepSpec:
         path = Path(path)
         try:
             raw = yaml.safe_load(path.read_text()) or {}
-        except (OSError, yaml.YAMLError) as err:
-            raise IdrlError(f"cannot read the sweep spec {path}: {err}") from None
+        except OSError as err:
+            raise IdrlError(f"cannot read the sweep spec {path}: {err.strerror}") from None
+        except yaml.YAMLError as err:  # PyYAML's message spans lines: keep its problem and its place
+            mark = getattr(err, "problem_mark", None)
+            where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
+            raise IdrlError(
+                f"{path} is not valid YAML: {getattr(err, 'problem', None) or err}{where}"
+            ) from None
         known = set(SweepSpec.__dataclass_fields__)
         unknown = sorted(set(raw) - known)
         if unknown:
@@ -75,8 +83,28 @@ class SweepSpec:
         bad = sorted(set(spec.algos) - set(ALGOS))
         if bad:
             raise IdrlError(f"{path}: unknown algos {', '.join(bad)}; choose from {', '.join(ALGOS)}")
+        check_grid(spec, path)
         check_settings(spec, path)
         return spec
+
+
+def check_grid(spec: SweepSpec, path: Path) -> None:
+    """Unknown tasks, negative delays, demonstration counts below 1 and negative seeds stop the sweep
+    before it starts (a 0 count would otherwise have read as "all")."""
+    try:
+        for task in spec.tasks:
+            check_env_id(task)
+        for delay in spec.delays:
+            check_delay(delay)
+    except IdrlError as err:
+        raise IdrlError(f"{path}: {err}") from None
+    for key, low, allowed in (("demos", 1, "positive integers or null (every trajectory)"),
+                              ("seeds", 0, "non-negative integers")):  # fmt: skip
+        for value in getattr(spec, key):
+            if key == "demos" and value is None:
+                continue
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise IdrlError(f"{path}: {key} must be {allowed}, got {value!r}")
 
 
 @dataclass(frozen=True)
