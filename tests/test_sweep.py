@@ -18,6 +18,7 @@ from idrl.experiments.sweep import (
     _filed,
     _run_dir,
     cell_progress,
+    cell_state,
     cells,
     sweep,
 )
@@ -71,6 +72,10 @@ def test_local_grid_runs_then_resumes_without_redoing(tmp_path: Path) -> None:
         (stopped / leftover).unlink()
     for f in filed(spec):
         f.unlink()
+    assert cell_state(spec, idrl_cell).startswith("under way: ") and "latest validation" in cell_state(
+        spec, idrl_cell
+    )
+    assert {cell_state(spec, c) for c in cells(spec) if c != idrl_cell} == {"not started"}
 
     report = sweep(spec, workers=2, progress=False)
     assert sorted(report.done) == sorted(c.name for c in cells(spec)) and not report.failed
@@ -80,6 +85,7 @@ def test_local_grid_runs_then_resumes_without_redoing(tmp_path: Path) -> None:
     stamps = {f: f.stat().st_mtime_ns for f in filed(spec)}
     again = sweep(spec, progress=False)
     assert again.done == [] and len(again.skipped) == 4
+    assert all(cell_state(spec, c).startswith("filed: ") for c in cells(spec))
     assert {f: f.stat().st_mtime_ns for f in filed(spec)} == stamps  # nothing redone
 
 
@@ -155,7 +161,7 @@ def test_bad_specs_are_refused(capsys, tmp_path: Path) -> None:
         bad.write_text(f"tasks: [Pendulum-v1]\ndelays: [2]\nalgos: [{algo}]\n{settings}\n")
         refused(capsys, "sweep", str(bad), "--dry-run", match=match)  # before anything runs
     code = main(["sweep", str(write_spec(tmp_path)), "--dry-run"])
-    assert code == 0 and "# 4 cells:" in capsys.readouterr().out
+    assert code == 0 and "# 4 cells (4 not started):" in capsys.readouterr().out
 
 
 def test_ctrl_c_stops_a_live_sweep_and_the_next_one_resumes(tmp_path: Path) -> None:

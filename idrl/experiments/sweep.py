@@ -400,11 +400,38 @@ class RayBackend:
             self.ray.shutdown()
 
 
+def cell_state(spec: SweepSpec, cell: Cell) -> str:
+    """Where a cell stands, in words: filed (with its return on the report seeds), finished but not
+    filed, under way (share of its budget, latest validation return) or not started."""
+    filed, folder = _filed(spec, cell), _run_dir(spec, cell)
+    if filed.exists():
+        evaluation = json.loads(filed.read_text())
+        return f"filed: {evaluation['return_mean']:.2f} +- {evaluation['return_std']:.2f}"
+    if (folder / "result.json").exists():
+        return "finished, not filed yet"
+    share = cell_progress(folder)
+    if not share:
+        return "not started"
+    latest = None
+    with contextlib.suppress(OSError), open(folder / "metrics.jsonl") as f:
+        for line in f:
+            if '"eval/return"' in line:
+                with contextlib.suppress(ValueError):
+                    latest = json.loads(line)["eval/return"]
+    return f"under way: {100 * share:.0f}%" + ("" if latest is None else f", latest validation {latest:.2f}")
+
+
 def describe(spec: SweepSpec) -> str:
-    """The spec as the sweep reads it (for --dry-run), and its cells."""
+    """The spec as the sweep reads it (for --dry-run), and its cells with where each stands."""
     plain = {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(spec).items()}
-    n = len(cells(spec))
-    lines = [yaml.safe_dump(plain, sort_keys=False).rstrip(), f"# {n} cell{'' if n == 1 else 's'}:"]
-    return "\n".join(
-        lines + [f"#   {c.name}{' (filed)' if _filed(spec, c).exists() else ''}" for c in cells(spec)]
-    )
+    grid = cells(spec)
+    states = [cell_state(spec, c) for c in grid]
+    counts = {
+        k: sum(s.startswith(k) for s in states) for k in ("filed", "finished", "under way", "not started")
+    }
+    summary = ", ".join(f"{v} {k}" for k, v in counts.items() if v)
+    lines = [
+        yaml.safe_dump(plain, sort_keys=False).rstrip(),
+        f"# {len(grid)} cell{'' if len(grid) == 1 else 's'} ({summary}):",
+    ]
+    return "\n".join(lines + [f"#   {c.name} ({state})" for c, state in zip(grid, states, strict=True)])
