@@ -86,9 +86,9 @@ def test_local_grid_runs_then_resumes_without_redoing(tmp_path: Path) -> None:
     again = sweep(spec, progress=False)
     assert again.done == [] and len(again.skipped) == 4
     assert all(cell_state(spec, c).startswith("filed: ") for c in cells(spec))
+    assert {f: f.stat().st_mtime_ns for f in filed(spec)} == stamps  # nothing redone
     _filed(spec, idrl_cell).unlink()
     assert cell_state(spec, idrl_cell) == "finished, not filed yet"
-    assert {f: f.stat().st_mtime_ns for f in filed(spec)} == stamps  # nothing redone
 
 
 def test_the_bar_counts_cells_by_the_share_of_their_budget_done(capsys, tmp_path: Path) -> None:
