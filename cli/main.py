@@ -427,7 +427,10 @@ def sweep_cmd(
     )
     click.echo(
         f"sweep: {len(report.done)} filed now, {len(report.skipped)} filed before, {len(report.failed)} failed"
+        + (f", {len(report.elsewhere)} left to the processes training them" if report.elsewhere else "")
     )
+    for name in report.elsewhere:
+        click.echo(f"in use elsewhere: {name} (run the sweep again once it has ended, to file it)")
     for name, error in report.failed.items():
         click.echo(f"failed: {name}: {error}", err=True)
     if report.failed:

@@ -1,15 +1,20 @@
-"""Atomic writes: every output appears complete or not at all, and nothing existing is lost."""
+"""Atomic writes: every output appears complete or not at all, and nothing existing is lost; and
+claims on run folders, so that no two processes train into one folder at once."""
 
 from __future__ import annotations
 
 import contextlib
 import os
 import shutil
+import socket
 import uuid
 from collections.abc import Iterator
 from pathlib import Path
 
+from idrl.errors import IdrlError
+
 TMP_MARK = ".idrl-tmp-"
+OWNER = ".owner"  # "<host> <pid>" of the process training in a run folder
 
 
 @contextlib.contextmanager
@@ -38,3 +43,65 @@ def atomic_dir(target: Path, replace: bool = False) -> Iterator[Path]:
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
+
+
+class FolderInUse(IdrlError):
+    """A run folder another live process works in (a sweep skips such a cell rather than fail it)."""
+
+
+def _me() -> str:
+    return f"{socket.gethostname()} {os.getpid()}"
+
+
+def _alive(owner: str) -> bool:
+    """Whether the process named by an owner line may still run: a live pid on this host, or any
+    process on another host (which cannot be checked from here)."""
+    host, _, pid = owner.partition(" ")
+    if host != socket.gethostname():
+        return True
+    try:
+        os.kill(int(pid), 0)
+    except (ValueError, ProcessLookupError):
+        return False
+    except PermissionError:  # another user's live process
+        return True
+    return True
+
+
+def claim(folder: Path) -> None:
+    """Mark `folder` (made if missing) as worked on by this process, atomically (O_EXCL).
+
+    `FolderInUse` if a live process holds it; a claim left by an ended process on this host is taken
+    over, and one of this process is kept. Undone by `release`."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    path, me = folder / OWNER, _me()
+    while True:
+        try:
+            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            try:
+                owner = path.read_text().strip()
+            except FileNotFoundError:  # released meanwhile
+                continue
+            if owner == me:
+                return
+            if _alive(owner):
+                host, _, pid = owner.partition(" ")
+                raise FolderInUse(
+                    f"{folder} is in use by process {pid} on {host}: wait for it to end or stop it "
+                    f"(Ctrl-C checkpoints a run); if no such process runs, delete {path}"
+                ) from None
+            path.unlink(missing_ok=True)  # its process has ended
+            continue
+        with os.fdopen(fd, "w") as f:
+            f.write(me)
+        return
+
+
+def release(folder: Path) -> None:
+    """Drop this process's claim on `folder` (another's is left alone)."""
+    path = Path(folder) / OWNER
+    with contextlib.suppress(FileNotFoundError):
+        if path.read_text().strip() == _me():
+            path.unlink()

@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import socket
+import subprocess
 from pathlib import Path
 
 import pytest
 from helpers import collect_both
 from idrl_cli.main import main
 from test_collect import refused
+
+from idrl.fileutil import OWNER
 
 
 @pytest.fixture
@@ -73,3 +77,45 @@ def test_train_then_eval(capsys, dataset: str, tmp_path: Path) -> None:
     assert code == 0 and (out / "policy" / "policy.json").exists() and (out / "config.json").exists()
     code = main(["eval", "--policy", str(out / "policy"), "--episodes", "2"])
     assert code == 0 and "idrl InvertedPendulum-v4 D=2: return" in capsys.readouterr().out
+
+
+def test_a_folder_in_use_is_refused_and_a_stale_claim_taken_over(
+    capsys, dataset: str, tmp_path: Path
+) -> None:
+    out = tmp_path / "run"
+    out.mkdir()
+    owner = out / OWNER
+    with subprocess.Popen(["sleep", "60"]) as other:  # a live process on this host holds the folder
+        owner.write_text(f"{socket.gethostname()} {other.pid}")
+        refused(
+            capsys,
+            "train",
+            "--dataset",
+            dataset,
+            "--out",
+            str(out),
+            "--quiet",
+            match=f"in use by process {other.pid}",
+        )
+        assert sorted(p.name for p in out.iterdir()) == [OWNER]  # no config.json written beside it
+        other.kill()
+    # the holder has ended: its claim is stale, taken over, and released when the run ends
+    code = main(
+        ["train", "--dataset", dataset, "--out", str(out), "--steps", "100", "--eval-every", "100", "--quiet"]
+    )
+    assert code == 0 and (out / "result.json").exists() and not owner.exists()
+    code = main(
+        [
+            "train",
+            "--algo",
+            "bc",
+            "--dataset",
+            dataset,
+            "--out",
+            str(tmp_path / "bc"),
+            "--steps",
+            "50",
+            "--quiet",
+        ]
+    )
+    assert code == 0 and not (tmp_path / "bc" / OWNER).exists()

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import socket
+import subprocess
 from dataclasses import replace
 from pathlib import Path
 
@@ -22,6 +24,7 @@ from idrl.experiments.sweep import (
     cells,
     sweep,
 )
+from idrl.fileutil import OWNER
 from idrl.train.loop import default_run_dir
 
 TINY = {
@@ -201,3 +204,16 @@ def test_ctrl_c_stops_a_live_sweep_and_the_next_one_resumes(tmp_path: Path) -> N
     report = sweep(spec, progress=False)
     assert report.done == [cell.name] and json.loads((folder / "result.json").read_text())["steps"] == 600
     assert not shown.exists()  # filing the finished cell removed its snapshot
+
+
+def test_a_cell_another_process_trains_is_left_to_it(tmp_path: Path) -> None:
+    spec = SweepSpec.load(write_spec(tmp_path, algos=["bc"]))
+    busy, free = cells(spec)
+    folder = _run_dir(spec, busy)
+    folder.mkdir(parents=True)
+    with subprocess.Popen(["sleep", "60"]) as other:  # say, a second sweep over the same grid
+        (folder / OWNER).write_text(f"{socket.gethostname()} {other.pid}")
+        report = sweep(spec, workers=1, progress=False)
+        other.kill()
+    assert report.elsewhere == [busy.name] and report.done == [free.name] and not report.failed
+    assert not (folder / "config.json").exists()  # untouched

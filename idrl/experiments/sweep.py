@@ -29,6 +29,7 @@ from tqdm import tqdm
 from idrl.delay import check_delay
 from idrl.envs import check_env_id
 from idrl.errors import IdrlError
+from idrl.fileutil import FolderInUse
 from idrl.train.loop import default_run_dir
 
 ALGOS = ("idrl", "idrl-noaux", "dac", "airl", "bc", "bc-aug")
@@ -213,6 +214,8 @@ def run_cell(spec: SweepSpec, cell: Cell) -> str:
     interrupt.install(clear=False)  # Ctrl-C reaches the workers too: each checkpoints at its episode's end
     torch.set_num_threads(1)
     folder = _run_dir(spec, cell)
+    if _filed(spec, cell).exists():  # filed since the sweep started (by a second sweep, say)
+        return str(_filed(spec, cell).parent)
     if not (folder / "result.json").exists():
         train, config = cell_run(spec, cell)  # bc writes no checkpoint, so it always starts afresh
         try:
@@ -296,6 +299,7 @@ class SweepReport:
     done: list[str] = field(default_factory=list)  # filed now
     skipped: list[str] = field(default_factory=list)  # filed before
     failed: dict[str, str] = field(default_factory=dict)  # cell -> its last error
+    elsewhere: list[str] = field(default_factory=list)  # trained by another process (another sweep, say)
 
 
 def sweep(
@@ -329,6 +333,10 @@ def sweep(
             for handle, error in pool.finished(list(pending), timeout=POLL_S):
                 cell = pending.pop(handle)
                 attempts[cell] += 1
+                if isinstance(error, FolderInUse):  # not a crash: left to the process that has it
+                    report.elsewhere.append(cell.name)
+                    ended.add(cell)
+                    continue
                 if error is not None and attempts[cell] <= retries:
                     pending[pool.submit(cell)] = cell
                     continue

@@ -20,11 +20,12 @@ import torch
 from tqdm import tqdm
 
 from idrl import interrupt
-from idrl.data.loader import choose_episodes, load_dataset
+from idrl.data.loader import DelayedDataset, choose_episodes, load_dataset
 from idrl.data.samplers import AugmentedSampler, DelayedSampler
 from idrl.envs import task_spaces
 from idrl.errors import IdrlError
 from idrl.experts.teacher import actor_spec
+from idrl.fileutil import release
 from idrl.nets import SquashedGaussianActor
 from idrl.policy import ActorPolicy, save_policy
 from idrl.provenance import git_commit, hardware, software_versions
@@ -62,7 +63,6 @@ def train_bc(config: BCConfig, run_dir: Path, resume: bool = False, progress: bo
         raise IdrlError(f"--loss must be nll or mse, got {config.loss!r}")
     commit = git_commit()
     data = load_dataset(config.dataset)
-    meta = data.meta
     episodes = choose_episodes(data.num_episodes, config.n_traj, seed=config.seed)
     if len(episodes) < 2:
         raise IdrlError("bc needs at least 2 demonstrations (one is held out for validation)")
@@ -71,6 +71,24 @@ def train_bc(config: BCConfig, run_dir: Path, resume: bool = False, progress: bo
     val_eps, train_eps = np.sort(order[:n_val]), np.sort(order[n_val:])
     run_dir = Path(run_dir)
     prepare_run_dir(run_dir, config, resume=False, dataset_path=str(data.path))
+    try:
+        return _fit(config, data, episodes, train_eps, val_eps, run_dir, progress, commit)
+    finally:
+        release(run_dir)
+
+
+def _fit(
+    config: BCConfig,
+    data: DelayedDataset,
+    episodes: np.ndarray,
+    train_eps: np.ndarray,
+    val_eps: np.ndarray,
+    run_dir: Path,
+    progress: bool,
+    commit: str,
+) -> dict:
+    """The clone itself, in the claimed `run_dir`: early stopping on the held-out episodes' loss."""
+    meta = data.meta
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
 

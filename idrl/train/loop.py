@@ -30,6 +30,7 @@ from idrl import interrupt
 from idrl.delay import parse_pre_actions
 from idrl.envs import make_env
 from idrl.errors import IdrlError
+from idrl.fileutil import claim, release
 from idrl.policy import ActorPolicy, save_policy
 from idrl.provenance import git_commit, hardware, software_versions
 from idrl.train.checkpoint import load_checkpoint, restore_rng, rng_state, save_checkpoint
@@ -154,7 +155,8 @@ def check_threads(threads: int) -> int:
 
 
 def prepare_run_dir(run_dir: Path, config: Any, resume: bool, **extra: Any) -> None:
-    """Refuse a bad thread count, to clobber a run or to resume a different one; write config.json
+    """Refuse a bad thread count, to clobber a run, to resume a different one or to join a folder
+    another process trains in; claim the folder (`idrl.fileutil.claim`) and write config.json
     (`config` and `extra`).
 
     A run saved before a config field existed resumes as long as the field keeps its default value
@@ -179,7 +181,7 @@ def prepare_run_dir(run_dir: Path, config: Any, resume: bool, **extra: Any) -> N
         raise IdrlError(
             f"{run_dir} already holds a run: pass --resume to continue it, or choose another --out"
         )
-    run_dir.mkdir(parents=True, exist_ok=True)
+    claim(run_dir)  # refused while another process trains here; released at the run's end
     (run_dir / "config.json").write_text(json.dumps(config_json, indent=2))
 
 
@@ -192,7 +194,23 @@ def run_loop(
     desc: str = "train",
     on_eval: Callable[[int, float], dict[str, float]] | None = None,
 ) -> dict[str, Any]:
-    """Run `agent` for `loop.steps` environment steps in `run_dir`; return result.json's content."""
+    """Run `agent` for `loop.steps` environment steps in `run_dir`; return result.json's content.
+    The folder's claim (taken by `prepare_run_dir`) is released however the run ends."""
+    try:
+        return _run(agent, loop, run_dir, resume, progress, desc, on_eval)
+    finally:
+        release(run_dir)
+
+
+def _run(
+    agent: Agent,
+    loop: LoopConfig,
+    run_dir: Path,
+    resume: bool,
+    progress: bool,
+    desc: str,
+    on_eval: Callable[[int, float], dict[str, float]] | None,
+) -> dict[str, Any]:
     commit = git_commit()  # the code of this run's start (a resumed run records the resuming code)
     pre_actions = parse_pre_actions(loop.pre_actions)
     env = make_env(loop.env_id, loop.delay, observation=loop.observation, pre_actions=pre_actions.value)
