@@ -359,6 +359,9 @@ def test_a_run_under_way_is_shown_apart_until_it_is_filed(pendulum_dataset: str,
     (run / "result.json").write_text(finished)
     archive(run, tmp_path / "results")
     assert not folder.exists() and "## Runs under way" not in render(tmp_path / "results")
+    assert not (tmp_path / "results" / "progress" / "idrl").exists()  # no empty folders left
+    assert progress_curves(tmp_path / "results", tmp_path / "figures") == []
+    assert not figures[0].exists()  # the figure of a run filed since is gone
 
 
 def test_paper_layout_tables_and_aggregate_from_a_fixture_folder(tmp_path: Path) -> None:

@@ -11,6 +11,7 @@ docs/results.md from those files alone.
 
 from __future__ import annotations
 
+import contextlib
 import gzip
 import json
 import os
@@ -73,9 +74,12 @@ def archive(run_dir: Path, results_dir: Path) -> Path:
             if (run_dir / folder).is_dir():
                 shutil.copytree(run_dir / folder, tmp / folder)
         (tmp / "eval.json").write_text(json.dumps(evaluation, indent=2) + "\n")
-    shutil.rmtree(
-        Path(results_dir) / PROGRESS / target.relative_to(Path(results_dir) / "runs"), ignore_errors=True
-    )
+    progress = Path(results_dir) / PROGRESS
+    snapshot_dir = progress / target.relative_to(Path(results_dir) / "runs")
+    shutil.rmtree(snapshot_dir, ignore_errors=True)
+    for parent in (snapshot_dir.parent, snapshot_dir.parent.parent):  # emptied: <dataset>, <algo>
+        with contextlib.suppress(OSError):
+            parent.rmdir()
     return target
 
 
@@ -261,6 +265,8 @@ def curves(results_dir: Path, figures_dir: Path) -> list[Path]:
         fig.savefig(path, dpi=110)
         plt.close(fig)
         paths.append(path)
+    for stale in set(Path(figures_dir).glob("progress-*.png")) - set(paths):  # of runs filed since
+        stale.unlink()
     return paths
 
 
@@ -307,6 +313,8 @@ def progress_curves(results_dir: Path, figures_dir: Path) -> list[Path]:
         fig.savefig(path, dpi=110)
         plt.close(fig)
         paths.append(path)
+    for stale in set(Path(figures_dir).glob("progress-*.png")) - set(paths):  # of runs filed since
+        stale.unlink()
     return paths
 
 
