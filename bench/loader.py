@@ -25,6 +25,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -42,7 +43,7 @@ def build(root: Path) -> None:
 
     rng = np.random.default_rng(SEED)
 
-    def episodes():
+    def episodes() -> Iterator[Episode]:
         t = np.arange(STEPS + 1)
         for i in range(EPISODES):
             states = rng.normal(size=(STEPS + 1, OBS_DIM))

@@ -17,6 +17,7 @@ import argparse
 import json
 import statistics
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -46,7 +47,7 @@ class FlopCounter(FlopCounterMode):
         self.mode = None
 
 
-def counted(update, updates: int) -> float:
+def counted(update: Callable[[int], object], updates: int) -> float:
     """Mean matrix-product FLOPs of `update(step)` over steps 1..updates."""
     with FlopCounter(display=False) as mode:
         for step in range(1, updates + 1):
@@ -54,7 +55,7 @@ def counted(update, updates: int) -> float:
     return mode.get_total_flops() / updates
 
 
-def sac_update(rng: np.random.Generator):
+def sac_update(rng: np.random.Generator) -> Callable[[int], object]:
     """idrl's SAC core (the teacher's) on the delay-free Hopper-v4 state, a fixed random batch."""
     obs_space, act_space = task_spaces("Hopper-v4")
     sac = SAC(obs_space.shape[0], act_space.shape[0], act_space.low, act_space.high, SACConfig())

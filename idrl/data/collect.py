@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from tqdm import tqdm
@@ -14,6 +16,9 @@ from idrl.delay import ObservationMode, PreActions, check_delay, parse_pre_actio
 from idrl.envs import DEFAULT_TASK, check_env_id, make_env
 from idrl.errors import IdrlError
 from idrl.policy import Policy, RandomPolicy, load_policy
+
+if TYPE_CHECKING:
+    from idrl.rollout import Episode
 
 
 @dataclass(frozen=True)
@@ -116,7 +121,7 @@ def collect(config: CollectConfig, progress: bool = True, command: str | None = 
     )
     returns: list[float] = []
 
-    def shown():
+    def shown() -> Iterator[Episode]:
         for ep in bar:
             returns.append(ep.ret)
             bar.set_postfix(ret=f"{np.mean(returns[-100:]):.1f}", refresh=False)

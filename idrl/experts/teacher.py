@@ -73,7 +73,16 @@ class SACAgent:
             return rng.uniform(self.low, self.high).astype(np.float32)
         return self.sac.act(obs[None])[0]
 
-    def observe(self, obs, action, reward, next_obs, terminated, truncated, info) -> None:
+    def observe(
+        self,
+        obs: np.ndarray,
+        action: np.ndarray,
+        reward: float,
+        next_obs: np.ndarray,
+        terminated: bool,
+        truncated: bool,
+        info: dict[str, Any],
+    ) -> None:
         self.replay.add(obs, action, reward, next_obs, terminated, truncated)
 
     def update(self, step: int, rng: np.random.Generator) -> dict[str, float] | None:

@@ -93,7 +93,16 @@ class VDPOAgent:
         with torch.no_grad():
             return self.actor.sample(torch.as_tensor(obs[None], dtype=torch.float32))[0][0].numpy()
 
-    def observe(self, obs, action, reward, next_obs, terminated, truncated, info) -> None:
+    def observe(
+        self,
+        obs: np.ndarray,
+        action: np.ndarray,
+        reward: float,
+        next_obs: np.ndarray,
+        terminated: bool,
+        truncated: bool,
+        info: dict[str, Any],
+    ) -> None:
         t, delay = len(self._states) - 1, max(self.config.delay, 1)
         window = [self._states[max(t - delay + j, 0)] for j in range(1, delay + 1)]
         self.x[self.size], self.targets[self.size] = obs, np.concatenate(window)

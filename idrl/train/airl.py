@@ -90,7 +90,16 @@ class AIRLAgent:
         self._last = (action[0].numpy(), float(log_prob[0]), x.numpy())
         return self._last[0]
 
-    def observe(self, obs, action, reward, next_obs, terminated, truncated, info) -> None:
+    def observe(
+        self,
+        obs: np.ndarray,
+        action: np.ndarray,
+        reward: float,
+        next_obs: np.ndarray,
+        terminated: bool,
+        truncated: bool,
+        info: dict[str, Any],
+    ) -> None:
         i = self.filled
         b = self.buf
         b["obs"][i], b["next_obs"][i], b["action"][i] = obs, next_obs, action

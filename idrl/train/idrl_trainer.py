@@ -144,7 +144,16 @@ class IDRLAgent:
             x = torch.as_tensor(obs[None], dtype=torch.float32, device=self.device)
             return self.adsac.actor.sample(x)[0][0].cpu().numpy()
 
-    def observe(self, obs, action, reward, next_obs, terminated, truncated, info) -> None:
+    def observe(
+        self,
+        obs: np.ndarray,
+        action: np.ndarray,
+        reward: float,
+        next_obs: np.ndarray,
+        terminated: bool,
+        truncated: bool,
+        info: dict[str, Any],
+    ) -> None:
         tau = {}  # without the auxiliary: no x^tau columns, no delay line to keep
         if self.auxiliary:
             tau["x_tau"] = self.line.augmented()
