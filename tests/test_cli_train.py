@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import socket
 import subprocess
 from pathlib import Path
@@ -119,3 +120,20 @@ def test_a_folder_in_use_is_refused_and_a_stale_claim_taken_over(
         ]
     )
     assert code == 0 and not (tmp_path / "bc" / OWNER).exists()
+
+
+def test_claims_of_other_hosts_hold_and_release_keeps_others_claims(tmp_path: Path) -> None:
+    from idrl.errors import IdrlError
+    from idrl.fileutil import claim, release
+
+    folder = tmp_path / "run"
+    claim(folder)
+    claim(folder)  # this process's own claim: kept, no error
+    assert (folder / OWNER).read_text() == f"{socket.gethostname()} {os.getpid()}"
+    release(folder)
+    assert not (folder / OWNER).exists()
+    (folder / OWNER).write_text("another-host 1")  # cannot be checked from here: held
+    with pytest.raises(IdrlError, match="in use by process 1 on another-host"):
+        claim(folder)
+    release(folder)
+    assert (folder / OWNER).read_text() == "another-host 1"  # not ours to drop
