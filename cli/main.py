@@ -208,14 +208,10 @@ def results_reference(env_id: str, delay: int, results_dir: str) -> None:
 @click.option("--latex", type=click.Path(dir_okay=False), default="docs/results.tex", show_default=True)
 def report(results_dir: str, out: str, figures: str, latex: str) -> None:
     """Write the results tables, learning curves and LaTeX tables from the result files alone."""
-    from idrl.experiments.report import curves, progress_curves, render, render_latex
+    from idrl.experiments.report import write_report
 
-    paths = curves(Path(results_dir), Path(figures))
-    under_way = progress_curves(Path(results_dir), Path(figures))
-    text = render(Path(results_dir), paths, relative_to=Path(out).parent, progress_figures=under_way)
-    Path(out).write_text(text)
-    Path(latex).write_text(render_latex(Path(results_dir)))
-    click.echo(f"wrote {out}, {latex} and {len(paths) + len(under_way)} figures in {figures}")
+    n = write_report(Path(results_dir), Path(out), Path(figures), Path(latex))
+    click.echo(f"wrote {out}, {latex} and {n} figures in {figures}")
 
 
 @cli.group()

@@ -45,6 +45,19 @@ def atomic_dir(target: Path, replace: bool = False) -> Iterator[Path]:
             shutil.rmtree(tmp, ignore_errors=True)
 
 
+def write_text_atomic(path: Path, text: str) -> None:
+    """Write `text` to `path` (its folder made if missing) through a temporary file renamed over it,
+    so that a reader never sees half a file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.parent / f"{TMP_MARK}{path.name}-{uuid.uuid4().hex[:8]}"
+    try:
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
 class FolderInUse(IdrlError):
     """A run folder another live process works in (a sweep skips such a cell rather than fail it)."""
 

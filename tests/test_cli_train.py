@@ -68,6 +68,17 @@ def test_missing_inputs(capsys, tmp_path: Path) -> None:
     refused(capsys, "datasets", "make", "idrl/not-standard-v0", match="not a standard dataset")
     refused(capsys, "results", "snapshot", str(tmp_path / "run"), match="not a training run folder")
     refused(capsys, "collect", "--threads", "0", match="--threads must be at least 1")
+    (tmp_path / "empty").mkdir()
+    outputs = [
+        "--out",
+        str(tmp_path / "r.md"),
+        "--latex",
+        str(tmp_path / "r.tex"),
+        "--figures",
+        str(tmp_path / "f"),
+    ]
+    refused(capsys, "report", str(tmp_path / "empty"), *outputs, match="holds no filed runs")
+    assert not (tmp_path / "r.md").exists() and not (tmp_path / "r.tex").exists()
 
 
 def test_train_then_eval(capsys, dataset: str, tmp_path: Path) -> None:

@@ -11,6 +11,7 @@ import pytest
 import torch
 from conftest import PENDULUM
 from helpers import assert_same_policy, collect_both
+from idrl_cli.main import main
 
 from idrl.data.loader import load_dataset
 from idrl.data.samplers import AugmentedSampler, DelayedSampler
@@ -326,6 +327,18 @@ def test_results_are_filed_and_reported(pendulum_dataset: str, tmp_path: Path) -
     best = f"{evaluation['best']['return_mean']:.2f} +- 0.00"
     assert f"| idrl | Pendulum-v1 | 3 | 3 | 1 | {evaluation['return_mean']:.2f} +- 0.00 | {best} |" in table
     assert "| InvertedPendulum-v4 | 5 |" in table and "oracle" in table
+    new = tmp_path / "new"  # `idrl report` into folders that do not exist yet
+    args = [
+        "--out",
+        str(new / "results.md"),
+        "--figures",
+        str(new / "figures"),
+        "--latex",
+        str(new / "results.tex"),
+    ]
+    assert main(["report", str(tmp_path / "results"), *args]) == 0
+    assert "| idrl | Pendulum-v1 | 3 | 3 | 1 |" in (new / "results.md").read_text()
+    assert (new / "results.tex").exists() and (new / "figures" / "pendulum-v1-d3-n3.png").exists()
 
 
 def test_a_run_under_way_is_shown_apart_until_it_is_filed(pendulum_dataset: str, tmp_path: Path) -> None:

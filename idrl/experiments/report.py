@@ -26,7 +26,7 @@ from idrl.errors import IdrlError
 from idrl.experiments import tables
 from idrl.experts.paper import paper_row
 from idrl.experts.zoo import REPORT_EPISODES, evaluate_policy, find_expert
-from idrl.fileutil import atomic_dir
+from idrl.fileutil import atomic_dir, write_text_atomic
 from idrl.policy import load_policy
 from idrl.provenance import git_commit, hardware
 
@@ -265,8 +265,6 @@ def curves(results_dir: Path, figures_dir: Path) -> list[Path]:
         fig.savefig(path, dpi=110)
         plt.close(fig)
         paths.append(path)
-    for stale in set(Path(figures_dir).glob("progress-*.png")) - set(paths):  # of runs filed since
-        stale.unlink()
     return paths
 
 
@@ -307,15 +305,42 @@ def progress_curves(results_dir: Path, figures_dir: Path) -> list[Path]:
                      f"seed {status['seed']}: under way")  # fmt: skip
         ax.legend(fontsize=7, loc="best")
         fig.tight_layout()
-        name = f"progress-{status['algo']}-{status['env_id'].lower()}-d{status['delay']}-n{status['n_traj']}-s{status['seed']}.png"
+        name = _progress_figure(
+            status["algo"], status["env_id"], status["delay"], status["n_traj"], status["seed"]
+        )
         path = Path(figures_dir) / name
         path.parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(path, dpi=110)
         plt.close(fig)
         paths.append(path)
-    for stale in set(Path(figures_dir).glob("progress-*.png")) - set(paths):  # of runs filed since
-        stale.unlink()
+    for (algo, env_id, delay, n_traj), runs in _groups(results_dir).items():  # filed since: stale
+        for run in runs:
+            (Path(figures_dir) / _progress_figure(algo, env_id, delay, n_traj, run["result"]["seed"])).unlink(
+                missing_ok=True
+            )
     return paths
+
+
+def _progress_figure(algo: str, env_id: str, delay: int, n_traj: int | None, seed: int) -> str:
+    return f"progress-{algo}-{env_id.lower()}-d{delay}-n{n_traj}-s{seed}.png"
+
+
+def write_report(results_dir: Path, out: Path, figures_dir: Path, latex: Path) -> int:
+    """`idrl report`: the Markdown report at `out` (figures in `figures_dir`) and the LaTeX tables at
+    `latex`, from `results_dir` alone; returns the number of figures. `IdrlError`, with nothing
+    written, when `results_dir` holds neither filed runs nor runs under way."""
+    results_dir = Path(results_dir)
+    if not _groups(results_dir) and not under_way(results_dir):
+        raise IdrlError(
+            f"{results_dir} holds no filed runs (runs/<algo>/<dataset>/<run>/eval.json) and no snapshots: "
+            "file finished runs with `idrl results add RUN_DIR`, or run `idrl sweep`"
+        )
+    paths = curves(results_dir, figures_dir)
+    progress = progress_curves(results_dir, figures_dir)
+    text = render(results_dir, paths, relative_to=Path(out).parent, progress_figures=progress)
+    write_text_atomic(Path(out), text)
+    write_text_atomic(Path(latex), render_latex(results_dir))
+    return len(paths) + len(progress)
 
 
 def _under_way_lines(results_dir: Path, figures: list[Path], base: Path) -> list[str]:
