@@ -314,8 +314,9 @@ def expert_report(out: str, runs: str) -> None:
     """Write the table of shipped experts beside the paper's (from the cards), and the VDPO runs
     that were not shipped (from their result files)."""
     from idrl.experts.zoo import report
+    from idrl.fileutil import write_text_atomic
 
-    Path(out).write_text(report(runs=Path(runs)))
+    write_text_atomic(Path(out), report(runs=Path(runs)))
     click.echo(f"wrote {out}")
 
 

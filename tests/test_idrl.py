@@ -505,3 +505,13 @@ def test_adversarial_imitation_moves_the_policy_to_the_experts_action(
     batch = sampler(load_dataset(constant_expert_dataset)).sample(256)
     actions = policy.act((batch.x if policy.spec.observation == "augmented" else batch.obs).numpy())
     assert actions.mean() > 0.75, actions.mean()  # over half the way from 0 to the expert's 1.5
+
+
+def test_resume_drops_redone_rows_and_a_line_cut_short(tmp_path: Path) -> None:
+    """A process killed while appending leaves half a line: resuming drops it with the redone rows."""
+    from idrl.train.logger import RunLogger
+
+    rows = [json.dumps({"step": s, "x": 1.0}) for s in (1000, 2000, 3000)]
+    (tmp_path / "metrics.jsonl").write_text("\n".join(rows) + '\n{"step": 40')
+    RunLogger(tmp_path, resume_step=2000).close()
+    assert (tmp_path / "metrics.jsonl").read_text() == "".join(f"{r}\n" for r in rows[:2])

@@ -161,7 +161,7 @@ def reference_rows(env_id: str, delay: int, results_dir: Path, episodes: int = R
         "rows": rows,
         "git_commit": git_commit(),
     }
-    path.write_text(json.dumps(record, indent=2) + "\n")
+    write_text_atomic(path, json.dumps(record, indent=2) + "\n")
     return path
 
 

@@ -25,7 +25,7 @@ from idrl.data.samplers import AugmentedSampler, DelayedSampler
 from idrl.envs import task_spaces
 from idrl.errors import IdrlError
 from idrl.experts.teacher import actor_spec
-from idrl.fileutil import release
+from idrl.fileutil import release, write_text_atomic
 from idrl.nets import SquashedGaussianActor
 from idrl.policy import ActorPolicy, save_policy
 from idrl.provenance import git_commit, hardware, software_versions
@@ -179,5 +179,5 @@ def _fit(
         "hardware": hardware(),
         "software": software_versions(),
     }
-    (run_dir / "result.json").write_text(json.dumps(result, indent=2))
+    write_text_atomic(run_dir / "result.json", json.dumps(result, indent=2))
     return result

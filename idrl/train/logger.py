@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from idrl.fileutil import write_text_atomic
+
 
 class RunLogger:
     """Append-only metrics of one run folder; on resume it truncates rows past the checkpoint."""
@@ -14,10 +16,8 @@ class RunLogger:
 
         self.path = run_dir / "metrics.jsonl"
         if resume_step is not None and self.path.exists():  # drop rows the resumed run will redo
-            rows = [
-                line for line in self.path.read_text().splitlines() if json.loads(line)["step"] <= resume_step
-            ]
-            self.path.write_text("".join(f"{row}\n" for row in rows))
+            rows = [line for line in self.path.read_text().splitlines() if _step(line) <= resume_step]
+            write_text_atomic(self.path, "".join(f"{row}\n" for row in rows))  # a kill here loses no row
         elif resume_step is None:
             self.path.write_text("")
         self.tb = SummaryWriter(str(run_dir / "tb"), purge_step=resume_step)
@@ -30,3 +30,11 @@ class RunLogger:
 
     def close(self) -> None:
         self.tb.close()
+
+
+def _step(line: str) -> float:
+    """A row's step; a line cut short (a process killed while appending it) sorts after every step."""
+    try:
+        return json.loads(line)["step"]
+    except (ValueError, KeyError):
+        return float("inf")

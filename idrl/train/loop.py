@@ -30,7 +30,7 @@ from idrl import interrupt
 from idrl.delay import parse_pre_actions
 from idrl.envs import make_env
 from idrl.errors import IdrlError
-from idrl.fileutil import claim, release
+from idrl.fileutil import claim, release, write_text_atomic
 from idrl.policy import ActorPolicy, save_policy
 from idrl.provenance import git_commit, hardware, software_versions
 from idrl.train.checkpoint import load_checkpoint, restore_rng, rng_state, save_checkpoint
@@ -182,7 +182,7 @@ def prepare_run_dir(run_dir: Path, config: Any, resume: bool, **extra: Any) -> N
             f"{run_dir} already holds a run: pass --resume to continue it, or choose another --out"
         )
     claim(run_dir)  # refused while another process trains here; released at the run's end
-    (run_dir / "config.json").write_text(json.dumps(config_json, indent=2))
+    write_text_atomic(run_dir / "config.json", json.dumps(config_json, indent=2))
 
 
 def run_loop(
@@ -298,7 +298,7 @@ def _run(
         "hardware": hardware(),
         "software": software_versions(),
     }
-    (run_dir / "result.json").write_text(json.dumps(result, indent=2))
+    write_text_atomic(run_dir / "result.json", json.dumps(result, indent=2))
     return result
 
 
@@ -358,5 +358,5 @@ def run_imitation(
     result["final_normalised_score"] = normalised(0, result["final_validation_return"])[
         "eval/normalised_score"
     ]
-    (run_dir / "result.json").write_text(json.dumps(result, indent=2))
+    write_text_atomic(run_dir / "result.json", json.dumps(result, indent=2))
     return result
