@@ -321,9 +321,9 @@ def test_results_are_filed_and_reported(pendulum_dataset: str, tmp_path: Path) -
     from idrl.experiments.report import curves
 
     figures = curves(tmp_path / "results", tmp_path / "figures")
-    assert [f.name for f in figures] == ["pendulum-v1-d3-n3.png"] and figures[0].stat().st_size > 1000
+    assert [f.name for f in figures] == ["pendulum-v1.png"] and figures[0].stat().st_size > 1000
     table = render(tmp_path / "results", figures, relative_to=tmp_path)
-    assert "![pendulum-v1-d3-n3](figures/pendulum-v1-d3-n3.png)" in table
+    assert "![pendulum-v1](figures/pendulum-v1.png)" in table
     best = f"{evaluation['best']['return_mean']:.2f} +- 0.00"
     assert f"| idrl | Pendulum-v1 | 3 | 3 | 1 | {evaluation['return_mean']:.2f} +- 0.00 | {best} |" in table
     assert "| InvertedPendulum-v4 | 5 |" in table and "oracle" in table
@@ -338,7 +338,7 @@ def test_results_are_filed_and_reported(pendulum_dataset: str, tmp_path: Path) -
     ]
     assert main(["report", str(tmp_path / "results"), *args]) == 0
     assert "| idrl | Pendulum-v1 | 3 | 3 | 1 |" in (new / "results.md").read_text()
-    assert (new / "results.tex").exists() and (new / "figures" / "pendulum-v1-d3-n3.png").exists()
+    assert (new / "results.tex").exists() and (new / "figures" / "pendulum-v1.png").exists()
 
 
 def test_a_run_under_way_is_shown_apart_until_it_is_filed(pendulum_dataset: str, tmp_path: Path) -> None:

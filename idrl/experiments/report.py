@@ -19,6 +19,7 @@ import shutil
 from collections import defaultdict
 from datetime import datetime, timezone
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -209,60 +210,97 @@ def _curve(folder: Path, rows: list[dict] | None = None) -> tuple[np.ndarray, np
     return np.array([p[0] for p in points]), np.array([p[1] for p in points])
 
 
-def curves(results_dir: Path, figures_dir: Path) -> list[Path]:
-    """One PNG per (task, delay, demonstrations): each online algorithm's validation return during
+def _panel(ax: Any, groups: dict[tuple, list[dict]], results_dir: Path, setting: tuple) -> list[str]:
+    """One (task, delay, demonstrations) panel: each online algorithm's validation return during
     training, mean over seeds with a band from the lowest to the highest seed; offline ones (BC) and
-    the reference rows as horizontal lines at their final report-seed returns."""
+    the reference rows as horizontal lines at their final report-seed returns. Returns the panel's
+    "algo xN seeds" notes."""
+    env_id, delay, _ = setting
+    notes = []
+    for (algo, *key), runs in sorted(groups.items()):
+        if tuple(key) != setting:
+            continue
+        color = COLORS.get(algo, "C7")
+        notes.append(f"{algo} x{len(runs)}")
+        if algo in OFFLINE:
+            final = np.mean([r["eval"]["return_mean"] for r in runs])
+            ax.axhline(final, ls="--", lw=1, color=color, label=f"{algo} (offline, final)")
+            continue
+        series = [_curve(r["folder"]) for r in runs]
+        steps = sorted(set.intersection(*(set(s.tolist()) for s, _ in series)))
+        values = np.array(
+            [[dict(zip(s.tolist(), v.tolist(), strict=True))[t] for t in steps] for s, v in series]
+        )
+        ax.plot(steps, values.mean(0), color=color, label=algo)
+        ax.fill_between(steps, values.min(0), values.max(0), color=color, alpha=0.2)
+    reference = Path(results_dir) / "reference" / f"{env_id.lower()}-d{delay}.json"
+    if reference.exists():
+        for name, row in json.loads(reference.read_text())["rows"].items():
+            ax.axhline(row["return_mean"], ls=":", lw=1, color="grey")
+            ax.annotate(name, (0.99, row["return_mean"]), fontsize=6, color="grey", ha="right", va="bottom",
+                        xycoords=("axes fraction", "data"))  # fmt: skip
+    return notes
+
+
+def _shared_steps_axis(axes: list[Any]) -> None:
+    """One step axis for a grid's panels, from the curves in all of them (a panel of offline methods
+    alone has none); logarithmic when some budget is over 5x another (AIRL's 10x budget)."""
+    spans = [(line.get_xdata()[0], line.get_xdata()[-1]) for ax in axes for line in ax.get_lines()
+             if len(line.get_xdata()) > 2]  # fmt: skip
+    if not spans:  # offline methods only: no steps to show
+        for ax in axes:
+            ax.set_xticks([])
+            ax.set_xlabel("(offline methods only: final returns)", fontsize=8)
+        return
+    ends = [end for _, end in spans]
+    log = max(ends) > 5 * min(ends)
+    for ax in axes:
+        if log:
+            ax.set_xscale("log")
+        ax.set_xlim(min(start for start, _ in spans), max(ends))
+
+
+def curves(results_dir: Path, figures_dir: Path) -> list[Path]:
+    """One PNG grid per task, as in the paper's appendix: a panel per delay (rows) and number of
+    demonstrations (columns), drawn by `_panel`, with one legend for the whole grid; a panel's corner
+    says how many seeds each algorithm has there."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     groups = _groups(results_dir)
-    settings = sorted({key[1:] for key in groups}, key=lambda k: (k[0], k[1], k[2] or 0))
     figures_dir = Path(figures_dir)
     figures_dir.mkdir(parents=True, exist_ok=True)
     paths = []
-    for env_id, delay, n_traj in settings:
-        fig, ax = plt.subplots(figsize=(6.4, 4.0))
-        for (algo, *setting), runs in sorted(groups.items()):
-            if tuple(setting) != (env_id, delay, n_traj):
-                continue
-            if algo in OFFLINE:
-                final = np.mean([r["eval"]["return_mean"] for r in runs])
-                label = f"{algo} (offline, final; {len(runs)} seeds)"
-                ax.axhline(final, ls="--", lw=1, color=COLORS.get(algo, "C7"), label=label)
-                continue
-            series = [_curve(r["folder"]) for r in runs]
-            steps = sorted(set.intersection(*(set(s.tolist()) for s, _ in series)))
-            values = np.array(
-                [[dict(zip(s.tolist(), v.tolist(), strict=True))[t] for t in steps] for s, v in series]
-            )
-            color = COLORS.get(algo, "C7")
-            ax.plot(steps, values.mean(0), color=color, label=f"{algo} ({len(runs)} seeds)")
-            ax.fill_between(steps, values.min(0), values.max(0), color=color, alpha=0.2)
-        reference = Path(results_dir) / "reference" / f"{env_id.lower()}-d{delay}.json"
-        if reference.exists():
-            for name, row in json.loads(reference.read_text())["rows"].items():
-                ax.axhline(row["return_mean"], ls=":", lw=1, color="grey")
-                ax.annotate(
-                    name,
-                    (0.99, row["return_mean"]),
-                    fontsize=7,
-                    color="grey",
-                    ha="right",
-                    va="bottom",
-                    xycoords=("axes fraction", "data"),
+    for env_id in sorted({key[1] for key in groups}):
+        delays = sorted({k[2] for k in groups if k[1] == env_id})
+        demos = sorted({k[3] for k in groups if k[1] == env_id}, key=lambda n: n or 0)
+        fig, axes = plt.subplots(len(delays), len(demos), figsize=(4.6 * len(demos), 3.3 * len(delays)),
+                                 squeeze=False)  # fmt: skip
+        legend: dict[str, Any] = {}
+        for i, delay in enumerate(delays):
+            for j, n_traj in enumerate(demos):
+                ax = axes[i][j]
+                notes = _panel(ax, groups, results_dir, (env_id, delay, n_traj))
+                if not notes:
+                    ax.set_axis_off()
+                    continue
+                ax.set_title(
+                    f"delay {delay}, {n_traj} demonstrations\n(seeds: {', '.join(notes)})", fontsize=8
                 )
-        lengths = [line.get_xdata()[-1] for line in ax.get_lines() if len(line.get_xdata()) > 2]
-        if lengths and max(lengths) > 5 * min(lengths):  # AIRL's 10x budget beside the others
-            ax.set_xscale("log")
-        ax.set(xlabel="environment steps", ylabel="validation return (10 episodes)",
-               title=f"{env_id}, delay {delay}, {n_traj} demonstrations")  # fmt: skip
-        ax.legend(fontsize=7, loc="best")
-        fig.tight_layout()
-        path = figures_dir / f"{env_id.lower()}-d{delay}-n{n_traj}.png"
-        fig.savefig(path, dpi=110)
+                ax.tick_params(labelsize=7)
+                ax.set_xlabel("environment steps", fontsize=8)
+                ax.set_ylabel("validation return", fontsize=8)
+                for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
+                    legend.setdefault(label, handle)
+        _shared_steps_axis([ax for row in axes for ax in row if ax.axison])
+        fig.suptitle(f"{env_id}: validation return during training (10 episodes)", fontsize=10)
+        fig.legend(legend.values(), legend.keys(), loc="lower center", ncol=min(len(legend), 8), fontsize=7,
+                   frameon=False)  # fmt: skip
+        fig.tight_layout(rect=(0, 0.06 if len(delays) > 1 else 0.1, 1, 0.95))
+        path = figures_dir / f"{env_id.lower()}.png"
+        fig.savefig(path, dpi=100)
         plt.close(fig)
         paths.append(path)
     return paths
@@ -447,7 +485,8 @@ def render(
     base = Path(relative_to) if relative_to else Path(".")
     if figures:
         lines += ["", "## Learning curves", "",
-                  "Validation return during training (mean over seeds, band from the lowest to the highest seed);",
+                  "One grid per task, a panel per delay and number of demonstrations, as in the paper's appendix:",
+                  "validation return during training (mean over seeds, band from the lowest to the highest seed);",
                   "dashed: offline methods at their final return; dotted: the reference rows.", ""]  # fmt: skip
         lines += [f"![{p.stem}]({os.path.relpath(p, base)})" for p in figures]
     lines += _under_way_lines(results_dir, progress_figures or [], base)
