@@ -81,6 +81,15 @@ def _alive(owner: str) -> bool:
     return True
 
 
+def holder(folder: Path) -> str | None:
+    """The "<host> <pid>" of the live process that claims `folder`, if any."""
+    try:
+        owner = (Path(folder) / OWNER).read_text().strip()
+    except OSError:
+        return None
+    return owner if _alive(owner) else None
+
+
 def claim(folder: Path) -> None:
     """Mark `folder` (made if missing) as worked on by this process, atomically (O_EXCL).
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import socket
 import subprocess
 from dataclasses import replace
@@ -75,9 +76,13 @@ def test_local_grid_runs_then_resumes_without_redoing(tmp_path: Path) -> None:
         (stopped / leftover).unlink()
     for f in filed(spec):
         f.unlink()
-    assert cell_state(spec, idrl_cell).startswith("under way: ") and "latest validation" in cell_state(
-        spec, idrl_cell
+    state = cell_state(spec, idrl_cell)
+    assert state.startswith("under way: ") and "latest validation" in state and state.endswith(", stopped")
+    (stopped / OWNER).write_text(f"{socket.gethostname()} {os.getpid()}")  # as while it trains
+    assert cell_state(spec, idrl_cell).endswith(
+        f", running in process {os.getpid()} on {socket.gethostname()}"
     )
+    (stopped / OWNER).unlink()
     assert {cell_state(spec, c) for c in cells(spec) if c != idrl_cell} == {"not started"}
 
     report = sweep(spec, workers=2, progress=False)

@@ -29,7 +29,7 @@ from tqdm import tqdm
 from idrl.delay import check_delay
 from idrl.envs import check_env_id
 from idrl.errors import IdrlError
-from idrl.fileutil import FolderInUse
+from idrl.fileutil import FolderInUse, holder
 from idrl.train.loop import default_run_dir
 
 ALGOS = ("idrl", "idrl-noaux", "dac", "airl", "bc", "bc-aug")
@@ -426,7 +426,13 @@ def cell_state(spec: SweepSpec, cell: Cell) -> str:
             if '"eval/return"' in line:
                 with contextlib.suppress(ValueError):
                     latest = json.loads(line)["eval/return"]
-    return f"under way: {100 * share:.0f}%" + ("" if latest is None else f", latest validation {latest:.2f}")
+    owner = holder(folder)
+    state = "running in process {1} on {0}".format(*owner.split(" ", 1)) if owner else "stopped"
+    return (
+        f"under way: {100 * share:.0f}%"
+        + ("" if latest is None else f", latest validation {latest:.2f}")
+        + f", {state}"
+    )
 
 
 def describe(spec: SweepSpec) -> str:
