@@ -90,6 +90,15 @@ def holder(folder: Path) -> str | None:
     return owner if _alive(owner) else None
 
 
+def activity(folder: Path) -> str:
+    """ "running in process PID on HOST" while a live process claims `folder`, else "stopped"."""
+    owner = holder(folder)
+    if owner is None:
+        return "stopped"
+    host, _, pid = owner.partition(" ")
+    return f"running in process {pid} on {host}"
+
+
 def claim(folder: Path) -> None:
     """Mark `folder` (made if missing) as worked on by this process, atomically (O_EXCL).
 

@@ -68,3 +68,16 @@ def test_learns_pendulum(tmp_path: Path) -> None:
     )
     result = train_teacher(cfg, tmp_path / "learn", progress=False)
     assert result["final_validation_return"] > -600
+
+
+def test_expert_report_lists_runs_under_way_with_their_resume_command(tmp_path: Path) -> None:
+    from idrl.experts.zoo import report
+
+    run = tmp_path / "runs" / "pendulum-v1" / "teacher-s0"
+    train_teacher(tiny(300), run, progress=False)
+    (run / "result.json").unlink()  # as if stopped at its last checkpoint
+    text = report(runs=tmp_path / "runs").split("## Under way")[1]
+    command = (
+        f"idrl expert teacher --env Pendulum-v1 --seed 0 --eval-every 200 --steps 300 --out {run} --resume"
+    )
+    assert "| Pendulum-v1 | teacher | 300 | 300 | " in text and f"| stopped | `{command}` |" in text

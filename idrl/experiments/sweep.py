@@ -29,7 +29,8 @@ from tqdm import tqdm
 from idrl.delay import check_delay
 from idrl.envs import check_env_id
 from idrl.errors import IdrlError
-from idrl.fileutil import FolderInUse, holder
+from idrl.fileutil import FolderInUse, activity
+from idrl.train.logger import last_step, latest
 from idrl.train.loop import default_run_dir
 
 ALGOS = ("idrl", "idrl-noaux", "dac", "airl", "bc", "bc-aug")
@@ -251,18 +252,10 @@ def cell_progress(folder: Path) -> float:
         return 1.0
     try:
         config = json.loads((folder / "config.json").read_text())
-        budget = config.get("steps") or config.get("max_updates")
-        with open(folder / "metrics.jsonl", "rb") as f:
-            f.seek(max(0, f.seek(0, os.SEEK_END) - 8192))
-            lines = f.read().splitlines()
     except (OSError, ValueError):
         return 0.0
-    for line in reversed(lines):
-        try:
-            return min(1.0, max(0.0, json.loads(line)["step"] / budget))
-        except (ValueError, KeyError, TypeError, ZeroDivisionError):
-            continue
-    return 0.0
+    budget, step = config.get("steps") or config.get("max_updates"), last_step(folder)
+    return 0.0 if not budget or step is None else min(1.0, max(0.0, step / budget))
 
 
 class SweepProgress:
@@ -420,18 +413,11 @@ def cell_state(spec: SweepSpec, cell: Cell) -> str:
     share = cell_progress(folder)
     if not share:
         return "not started"
-    latest = None
-    with contextlib.suppress(OSError), open(folder / "metrics.jsonl") as f:
-        for line in f:
-            if '"eval/return"' in line:
-                with contextlib.suppress(ValueError):
-                    latest = json.loads(line)["eval/return"]
-    owner = holder(folder)
-    state = "running in process {1} on {0}".format(*owner.split(" ", 1)) if owner else "stopped"
+    validation = latest(folder, "eval/return")
     return (
         f"under way: {100 * share:.0f}%"
-        + ("" if latest is None else f", latest validation {latest:.2f}")
-        + f", {state}"
+        + ("" if validation is None else f", latest validation {validation:.2f}")
+        + f", {activity(folder)}"
     )
 
 

@@ -15,10 +15,11 @@ from pathlib import Path
 from typing import Any
 
 from idrl.errors import IdrlError
-from idrl.fileutil import atomic_dir
+from idrl.fileutil import activity, atomic_dir
 from idrl.policy import SPEC_FILE, WEIGHTS_FILE, ActorPolicy, load_policy
 from idrl.provenance import git_commit, hardware
 from idrl.train.evaluate import evaluate
+from idrl.train.logger import last_step, latest
 
 ZOO = Path(__file__).parent / "zoo"
 CARD_FILE = "card.json"
@@ -125,9 +126,35 @@ def unshipped_runs(runs: Path, zoo: Path | None = None) -> list[dict[str, Any]]:
     return results
 
 
+def runs_under_way(runs: Path) -> list[dict[str, Any]]:
+    """Teacher and VDPO runs under `runs` that started and have not finished (no result.json): how
+    far each got, its latest validation return, whether a process trains it, and how to resume it."""
+    from idrl.envs import TASKS
+
+    found = []
+    for path in sorted([*runs.glob("*/teacher-s*/config.json"), *runs.glob("*/vdpo-d*-s*/config.json")]):
+        folder, config = path.parent, json.loads(path.read_text())
+        if (folder / "result.json").exists():
+            continue
+        env_id, vdpo = config["env_id"], "delay" in config
+        budget = config["steps"] or (TASKS[env_id].train_steps if env_id in TASKS else 1_000_000)
+        options = f"--env {env_id} --seed {config['seed']} --eval-every {config['eval_every']}"
+        resume = (
+            f"idrl expert train {options} --delay {config['delay']} --steps {budget} --root {runs} --resume"
+            if vdpo
+            else f"idrl expert teacher {options} --steps {budget} --out {folder} --resume"
+        )
+        found.append({
+            "env_id": env_id, "run": f"VDPO D={config['delay']}" if vdpo else "teacher", "step": last_step(folder) or 0,
+            "budget": budget, "validation": latest(folder, "eval/return"), "state": activity(folder), "resume": resume,
+        })  # fmt: skip
+    return found
+
+
 def report(zoo: Path | None = None, runs: Path = Path("runs/experts")) -> str:
     """docs/experts.md: every shipped expert beside the paper's, rendered from the cards alone, then
-    the VDPO runs under `runs` that were not shipped, from their result files."""
+    the VDPO runs under `runs` that were not shipped, from their result files, and the runs there
+    still under way."""
     from idrl.experts.paper import EXPERT_RETURNS
 
     lines = [
@@ -172,6 +199,23 @@ def report(zoo: Path | None = None, runs: Path = Path("runs/experts")) -> str:
             lines.append(
                 f"| {r['env_id']} | {r['delay']} | {r['steps']} | {r['seed']} | {r['best_validation_return']:.2f} | "
                 f"{r['final_validation_return']:.2f} | {'-' if paper is None else f'{paper:.2f}'} | `{r['folder']}` |"
+            )
+        lines.append("")
+    under_way = runs_under_way(runs)
+    if under_way:
+        lines += [
+            "## Under way",
+            "",
+            f"Runs under `{runs}` started and not finished, read from their folders (validation seeds), with",
+            "the command that resumes each from its last checkpoint.",
+            "",
+            "| task | run | steps done | budget | latest validation return | state | resume with |",
+            "|---|---|---:|---:|---:|---|---|",
+        ]
+        for r in under_way:
+            value = "-" if r["validation"] is None else f"{r['validation']:.2f}"
+            lines.append(
+                f"| {r['env_id']} | {r['run']} | {r['step']} | {r['budget']} | {value} | {r['state']} | `{r['resume']}` |"
             )
         lines.append("")
     return "\n".join(lines)

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 from pathlib import Path
 
 from idrl.fileutil import write_text_atomic
@@ -38,3 +40,28 @@ def _step(line: str) -> float:
         return json.loads(line)["step"]
     except (ValueError, KeyError):
         return float("inf")
+
+
+def last_step(run_dir: Path) -> int | None:
+    """The step of the last complete row of a run's metrics.jsonl (read from its end), or None."""
+    try:
+        with open(Path(run_dir) / "metrics.jsonl", "rb") as f:
+            f.seek(max(0, f.seek(0, os.SEEK_END) - 8192))
+            lines = f.read().splitlines()
+    except OSError:
+        return None
+    for line in reversed(lines):
+        with contextlib.suppress(ValueError, KeyError, TypeError):
+            return int(json.loads(line)["step"])
+    return None
+
+
+def latest(run_dir: Path, key: str) -> float | None:
+    """The last value of `key` in a run's metrics.jsonl (say "eval/return"), or None."""
+    value = None
+    with contextlib.suppress(OSError), open(Path(run_dir) / "metrics.jsonl") as f:
+        for line in f:
+            if f'"{key}"' in line:
+                with contextlib.suppress(ValueError, KeyError):
+                    value = json.loads(line)[key]
+    return value
