@@ -214,9 +214,9 @@ def run_cell(spec: SweepSpec, cell: Cell) -> str:
 
     interrupt.install(clear=False)  # Ctrl-C reaches the workers too: each checkpoints at its episode's end
     torch.set_num_threads(1)
-    folder = _run_dir(spec, cell)
-    if _filed(spec, cell).exists():  # filed since the sweep started (by a second sweep, say)
-        return str(_filed(spec, cell).parent)
+    folder, filed = _run_dir(spec, cell), _filed(spec, cell)
+    if filed.exists():  # filed since the sweep started (by a second sweep, say)
+        return str(filed.parent)
     if not (folder / "result.json").exists():
         train, config = cell_run(spec, cell)  # bc writes no checkpoint, so it always starts afresh
         try:
