@@ -16,6 +16,7 @@ from idrl.delay import ObservationMode, PreActions, check_delay, parse_pre_actio
 from idrl.envs import DEFAULT_TASK, check_env_id, make_env
 from idrl.errors import IdrlError
 from idrl.policy import Policy, RandomPolicy, load_policy
+from idrl.threads import check_threads
 
 if TYPE_CHECKING:
     from idrl.rollout import Episode
@@ -91,8 +92,7 @@ def collect(config: CollectConfig, progress: bool = True, command: str | None = 
         raise IdrlError(f"--n must be at least 1, got {config.n_episodes}")
     if config.num_envs < 1:
         raise IdrlError(f"--num-envs must be at least 1, got {config.num_envs}")
-    if config.threads < 1:
-        raise IdrlError(f"--threads must be at least 1, got {config.threads}")
+    check_threads(config.threads)
     check_env_id(config.env_id)
     if config.dataset_id is not None:
         check_dataset_id(config.dataset_id)

@@ -36,7 +36,8 @@ from idrl.errors import IdrlError
 from idrl.experts.teacher import TeacherConfig, actor_spec, teacher_loop, train_teacher
 from idrl.nets import SquashedGaussianActor
 from idrl.policy import ActorPolicy, PolicySpec, load_policy
-from idrl.train.loop import LoopConfig, check_threads, prepare_run_dir, run_loop
+from idrl.threads import check_threads
+from idrl.train.loop import LoopConfig, prepare_run_dir, run_loop
 from idrl.train.updates import gradient_step
 
 

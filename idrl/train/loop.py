@@ -33,6 +33,7 @@ from idrl.errors import IdrlError
 from idrl.fileutil import claim, release, write_text_atomic
 from idrl.policy import ActorPolicy, save_policy
 from idrl.provenance import git_commit, hardware, software_versions
+from idrl.threads import check_threads
 from idrl.train.checkpoint import load_checkpoint, restore_rng, rng_state, save_checkpoint
 from idrl.train.evaluate import evaluate
 from idrl.train.logger import RunLogger
@@ -145,13 +146,6 @@ def _with_defaults(saved: dict[str, Any], defaults: dict[str, Any]) -> dict[str,
         elif isinstance(value, dict) and isinstance(out[key], dict):
             out[key] = _with_defaults(out[key], value)
     return out
-
-
-def check_threads(threads: int) -> int:
-    """`threads`, or `IdrlError` unless it is a positive integer (torch's own error is a traceback)."""
-    if not isinstance(threads, int) or threads < 1:
-        raise IdrlError(f"--threads must be at least 1, got {threads!r}")
-    return threads
 
 
 def prepare_run_dir(run_dir: Path, config: Any, resume: bool, **extra: Any) -> None:
