@@ -12,7 +12,7 @@ import torch
 
 from idrl.envs import DEFAULT_TASK, TASKS, task_spaces
 from idrl.policy import ActorPolicy, PolicySpec
-from idrl.train.loop import LoopConfig, prepare_run_dir, run_loop
+from idrl.train.loop import EnvStep, LoopConfig, prepare_run_dir, run_loop
 from idrl.train.replay import ReplayBuffer
 from idrl.train.sac import SAC, SACConfig
 
@@ -73,17 +73,8 @@ class SACAgent:
             return rng.uniform(self.low, self.high).astype(np.float32)
         return self.sac.act(obs[None])[0]
 
-    def observe(
-        self,
-        obs: np.ndarray,
-        action: np.ndarray,
-        reward: float,
-        next_obs: np.ndarray,
-        terminated: bool,
-        truncated: bool,
-        info: dict[str, Any],
-    ) -> None:
-        self.replay.add(obs, action, reward, next_obs, terminated, truncated)
+    def observe(self, step: EnvStep) -> None:
+        self.replay.add(step.obs, step.action, step.reward, step.next_obs, step.terminated, step.truncated)
 
     def update(self, step: int, rng: np.random.Generator) -> dict[str, float] | None:
         cfg = self.sac.config

@@ -37,7 +37,7 @@ from idrl.experts.teacher import TeacherConfig, actor_spec, teacher_loop, train_
 from idrl.nets import SquashedGaussianActor
 from idrl.policy import ActorPolicy, PolicySpec, load_policy
 from idrl.threads import check_threads
-from idrl.train.loop import LoopConfig, prepare_run_dir, run_loop
+from idrl.train.loop import EnvStep, LoopConfig, prepare_run_dir, run_loop
 from idrl.train.updates import gradient_step
 
 
@@ -94,21 +94,12 @@ class VDPOAgent:
         with torch.no_grad():
             return self.actor.sample(torch.as_tensor(obs[None], dtype=torch.float32))[0][0].numpy()
 
-    def observe(
-        self,
-        obs: np.ndarray,
-        action: np.ndarray,
-        reward: float,
-        next_obs: np.ndarray,
-        terminated: bool,
-        truncated: bool,
-        info: dict[str, Any],
-    ) -> None:
+    def observe(self, step: EnvStep) -> None:
         t, delay = len(self._states) - 1, max(self.config.delay, 1)
         window = [self._states[max(t - delay + j, 0)] for j in range(1, delay + 1)]
-        self.x[self.size], self.targets[self.size] = obs, np.concatenate(window)
+        self.x[self.size], self.targets[self.size] = step.obs, np.concatenate(window)
         self.size += 1
-        self._states.append(info["state"])
+        self._states.append(step.info["state"])
 
     def update(self, step: int, rng: np.random.Generator) -> dict[str, float] | None:
         cfg = self.config

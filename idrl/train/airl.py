@@ -25,7 +25,7 @@ from idrl.envs import TASKS, task_spaces
 from idrl.experts.teacher import actor_spec
 from idrl.policy import ActorPolicy, PolicySpec
 from idrl.train.discriminator import Discriminator, DiscriminatorConfig
-from idrl.train.loop import run_imitation, start_imitation
+from idrl.train.loop import EnvStep, run_imitation, start_imitation
 from idrl.train.ppo import PPO, PPOConfig, RunningMeanStd, gae
 
 AIRL_DISC = DiscriminatorConfig(hidden=(32,), shaping=(32, 32), grad_penalty=0.0, entropy_weight=0.0)
@@ -90,23 +90,14 @@ class AIRLAgent:
         self._last = (action[0].numpy(), float(log_prob[0]), x.numpy())
         return self._last[0]
 
-    def observe(
-        self,
-        obs: np.ndarray,
-        action: np.ndarray,
-        reward: float,
-        next_obs: np.ndarray,
-        terminated: bool,
-        truncated: bool,
-        info: dict[str, Any],
-    ) -> None:
+    def observe(self, step: EnvStep) -> None:
         i = self.filled
         b = self.buf
-        b["obs"][i], b["next_obs"][i], b["action"][i] = obs, next_obs, action
+        b["obs"][i], b["next_obs"][i], b["action"][i] = step.obs, step.next_obs, step.action
         b["log_prob"][i], b["norm_obs"][i] = self._last[1], self._last[2]
-        b["terminated"][i], b["end"][i] = float(terminated), float(terminated or truncated)
+        b["terminated"][i], b["end"][i] = float(step.terminated), float(step.terminated or step.truncated)
         self.filled += 1
-        self.obs_rms.update(next_obs[None])
+        self.obs_rms.update(step.next_obs[None])
 
     def update(self, step: int, rng: np.random.Generator) -> dict[str, float] | None:
         if self.filled < self.config.ppo.num_steps:

@@ -38,7 +38,7 @@ from idrl.experts.teacher import actor_spec
 from idrl.policy import ActorPolicy, PolicySpec
 from idrl.train.adsac import ADSAC, ADSACConfig, SequenceReplay
 from idrl.train.discriminator import Discriminator, DiscriminatorConfig
-from idrl.train.loop import run_imitation, start_imitation
+from idrl.train.loop import EnvStep, run_imitation, start_imitation
 
 
 @dataclass(frozen=True)
@@ -144,32 +144,23 @@ class IDRLAgent:
             x = torch.as_tensor(obs[None], dtype=torch.float32, device=self.device)
             return self.adsac.actor.sample(x)[0][0].cpu().numpy()
 
-    def observe(
-        self,
-        obs: np.ndarray,
-        action: np.ndarray,
-        reward: float,
-        next_obs: np.ndarray,
-        terminated: bool,
-        truncated: bool,
-        info: dict[str, Any],
-    ) -> None:
+    def observe(self, step: EnvStep) -> None:
         tau = {}  # without the auxiliary: no x^tau columns, no delay line to keep
         if self.auxiliary:
             tau["x_tau"] = self.line.augmented()
-            self.line.push(action, info["state"])
-        if terminated and self.absorbing:  # into the absorbing state, which then loops on itself
-            self.replay.add(x=obs, action=action, next_absorbing=1.0, **tau)
+            self.line.push(step.action, step.info["state"])
+        if step.terminated and self.absorbing:  # into the absorbing state, which then loops on itself
+            self.replay.add(x=step.obs, action=step.action, next_absorbing=1.0, **tau)
             self.replay.add(absorbing=1.0, next_absorbing=1.0, end=True)
             return
         if self.auxiliary:
             tau["next_x_tau"] = self.line.augmented()
         self.replay.add(
-            x=obs,
-            action=action,
-            next_x=next_obs,
-            terminated=float(terminated),
-            end=terminated or truncated,
+            x=step.obs,
+            action=step.action,
+            next_x=step.next_obs,
+            terminated=float(step.terminated),
+            end=step.terminated or step.truncated,
             **tau,
         )
 

@@ -42,6 +42,19 @@ TRAIN_SEED_STRIDE = 1_000_000
 VALIDATION_SEED = 1  # the periodic evaluation's seed set; reports use others
 
 
+@dataclass(frozen=True, slots=True)
+class EnvStep:
+    """One environment step, as the loop hands it to its agent."""
+
+    obs: np.ndarray  # what the agent acted on
+    action: np.ndarray
+    reward: float
+    next_obs: np.ndarray
+    terminated: bool
+    truncated: bool
+    info: dict[str, Any]  # the delayed environment's: ``info["state"]`` is the true state after the step
+
+
 class Agent(Protocol):
     """What the loop needs of a trainer."""
 
@@ -53,16 +66,7 @@ class Agent(Protocol):
         """The exploration action for one observation."""
         ...
 
-    def observe(
-        self,
-        obs: np.ndarray,
-        action: np.ndarray,
-        reward: float,
-        next_obs: np.ndarray,
-        terminated: bool,
-        truncated: bool,
-        info: dict[str, Any],
-    ) -> None:
+    def observe(self, step: EnvStep) -> None:
         """Record one environment step."""
         ...
 
@@ -228,7 +232,7 @@ def _run(
         while step < loop.steps:
             action = agent.act(obs, step, rng)
             next_obs, reward, terminated, truncated, info = env.step(action)
-            agent.observe(obs, action, float(reward), next_obs, terminated, truncated, info)
+            agent.observe(EnvStep(obs, action, float(reward), next_obs, terminated, truncated, info))
             obs, ep_ret, ep_len, step = next_obs, ep_ret + float(reward), ep_len + 1, step + 1
             bar.update()
             metrics = agent.update(step, rng) or metrics  # agents that update per rollout: the latest
