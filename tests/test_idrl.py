@@ -307,7 +307,7 @@ def test_bc_matches_the_expert_far_better_than_chance(augmented: bool, tmp_path:
 
 
 def test_results_are_filed_and_reported(pendulum_dataset: str, tmp_path: Path) -> None:
-    from idrl.experiments.report import archive, render
+    from idrl.experiments.report import archive, read_results, render
 
     train_idrl(tiny(pendulum_dataset, 200), tmp_path / "runs" / "ds" / "n3-s0", progress=False)
     folder = archive(tmp_path / "runs" / "ds" / "n3-s0", tmp_path / "results")
@@ -320,9 +320,9 @@ def test_results_are_filed_and_reported(pendulum_dataset: str, tmp_path: Path) -
     reference_rows("InvertedPendulum-v4", 5, tmp_path / "results", episodes=3)
     from idrl.experiments.report import curves
 
-    figures = curves(tmp_path / "results", tmp_path / "figures")
+    figures = curves(read_results(tmp_path / "results"), tmp_path / "figures")
     assert [f.name for f in figures] == ["pendulum-v1.png"] and figures[0].stat().st_size > 1000
-    table = render(tmp_path / "results", figures, relative_to=tmp_path)
+    table = render(read_results(tmp_path / "results"), figures, relative_to=tmp_path)
     assert "![pendulum-v1](figures/pendulum-v1.png)" in table
     best = f"{evaluation['best']['return_mean']:.2f} +- 0.00"
     assert f"| idrl | Pendulum-v1 | 3 | 3 | 1 | {evaluation['return_mean']:.2f} +- 0.00 | {best} |" in table
@@ -345,7 +345,7 @@ def test_a_run_under_way_is_shown_apart_until_it_is_filed(pendulum_dataset: str,
     """A snapshot files the curve so far (validation seeds) and the report shows it in its own
     section; filing the finished run replaces it. A run under way is one without result.json."""
     from idrl.errors import IdrlError
-    from idrl.experiments.report import archive, progress_curves, render, snapshot
+    from idrl.experiments.report import archive, progress_curves, read_results, render, snapshot
 
     run = tmp_path / "runs" / "idrl" / "ds" / "n3-s0"
     train_idrl(tiny(pendulum_dataset, 400), run, progress=False)
@@ -363,23 +363,23 @@ def test_a_run_under_way_is_shown_apart_until_it_is_filed(pendulum_dataset: str,
     )
     assert status["budget"] == 400 and status["latest_validation"]["step"] == 400
     assert (folder / "metrics.jsonl").read_text() == (run / "metrics.jsonl").read_text()
-    figures = progress_curves(tmp_path / "results", tmp_path / "figures")
+    figures = progress_curves(read_results(tmp_path / "results"), tmp_path / "figures")
     assert [f.name for f in figures] == ["progress-idrl-pendulum-v1-d3-n3-s0.png"]
-    text = render(tmp_path / "results", relative_to=tmp_path, progress_figures=figures)
+    text = render(read_results(tmp_path / "results"), relative_to=tmp_path, progress_figures=figures)
     assert "## Runs under way" in text and "| idrl | Pendulum-v1 | 3 | 3 | 0 | " in text
     assert "![progress-idrl-pendulum-v1-d3-n3-s0](figures/progress-idrl-pendulum-v1-d3-n3-s0.png)" in text
     assert "| idrl | Pendulum-v1 | 3 | 3 | 1 |" not in text  # not in the results table
     (run / "result.json").write_text(finished)
     archive(run, tmp_path / "results")
-    assert not folder.exists() and "## Runs under way" not in render(tmp_path / "results")
+    assert not folder.exists() and "## Runs under way" not in render(read_results(tmp_path / "results"))
     assert not (tmp_path / "results" / "progress" / "idrl").exists()  # no empty folders left
-    assert progress_curves(tmp_path / "results", tmp_path / "figures") == []
+    assert progress_curves(read_results(tmp_path / "results"), tmp_path / "figures") == []
     assert not figures[0].exists()  # the figure of a run filed since is gone
 
 
 def test_paper_layout_tables_and_aggregate_from_a_fixture_folder(tmp_path: Path) -> None:
     """Hand-made result files: the expected cells, the bold best, the normalised IQM and LaTeX."""
-    from idrl.experiments.report import render, render_latex
+    from idrl.experiments.report import read_results, render, render_latex
 
     def filed(algo: str, delay: int, seed: int, ret: float) -> None:
         folder = tmp_path / "runs" / algo / f"ds-d{delay}" / f"n100-s{seed}"
@@ -407,7 +407,7 @@ def test_paper_layout_tables_and_aggregate_from_a_fixture_folder(tmp_path: Path)
         json.dumps({"env_id": "Task-v0", "delay": 5, "n_traj": 100, "seed": 9})
     )
     (old_run / "eval.json").write_text(json.dumps({"return_mean": 0.0, "return_std": 0.0}))
-    text = render(tmp_path)
+    text = render(read_results(tmp_path))
     assert f"- `{(tmp_path / 'variants' / 'old-rule').as_posix()}`: Variant: the old rule" in text
     assert (
         "| Task-v0 | 5 | 110.00 | 20.00 ± 7.07 (4) | **325.00 ± 389.78 (4)** |" in text
@@ -415,7 +415,7 @@ def test_paper_layout_tables_and_aggregate_from_a_fixture_folder(tmp_path: Path)
     assert "| Task-v0 | 10 | 110.00 | **50.00 ± 0.00 (1)** | - |" in text
     # idrl normalised: 0.9, 1.0, 0.8, 9.9 -> IQM of the middle two = 0.95; dac's settings lack D=10's reference
     assert "| idrl | 4 | 1 | 0.950 |" in text and "| dac | 4 | 1 | 0.100 |" in text
-    tex = render_latex(tmp_path)
+    tex = render_latex(read_results(tmp_path))
     assert "\\textbf{325.00 $\\pm$ 389.78 (4)}" in tex and tex.count("\\begin{table}") == 3
 
 

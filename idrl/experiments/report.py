@@ -5,8 +5,9 @@ used for any choice during training) and copies what is needed to repeat and jud
 (config.json, result.json, metrics.jsonl (gzipped when large), the policy) into ``results/runs/...``, with the evaluation
 in ``eval.json``. `snapshot(run_dir, results_dir)` files the curve so far of a run still under way
 (a 1M-step run spans sessions) into ``results/progress/...``, shown apart and on the validation seeds
-only, until `archive` files the finished run and drops it. `render(results_dir)` builds
-docs/results.md from those files alone.
+only, until `archive` files the finished run and drops it. `read_results(results_dir)` reads those
+files once; `curves`, `progress_curves`, `render` and `render_latex` draw the figures, docs/results.md
+and the LaTeX tables from what it read alone.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import json
 import os
 import shutil
 from collections import defaultdict
+from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -178,17 +180,35 @@ COLORS = {
 }
 
 
-def _groups(results_dir: Path) -> dict[tuple, list[dict]]:
-    """The filed runs by (algorithm, task, delay, demonstrations)."""
+@dataclass(frozen=True)
+class Results:
+    """A results folder as `read_results` found it, for the report's parts to draw from."""
+
+    root: Path
+    groups: dict[tuple, list[dict]]  # filed runs by (algorithm, task, delay, demonstrations)
+    under_way: list[tuple[Path, dict]]  # (snapshot folder, progress.json) of runs not filed yet
+    references: list[dict]  # reference rows (random, zero action, oracle) by task and delay
+
+
+def read_results(results_dir: Path) -> Results:
+    """Read the filed runs, the snapshots of runs under way and the reference rows, once."""
+    root = Path(results_dir)
     groups: dict[tuple, list[dict]] = defaultdict(list)
-    for eval_file in sorted(Path(results_dir).glob("runs/*/*/*/eval.json")):
+    for eval_file in sorted(root.glob("runs/*/*/*/eval.json")):
         folder = eval_file.parent
         result = json.loads((folder / "result.json").read_text())
         evaluation = json.loads(eval_file.read_text())
         algo = folder.parent.parent.name
         key = (algo, result["env_id"], result["delay"], result.get("n_traj"))
         groups[key].append({"folder": folder, "result": result, "eval": evaluation})
-    return groups
+    under_way = []
+    for status in sorted(root.glob(f"{PROGRESS}/*/*/*/progress.json")):
+        folder = status.parent
+        if not (root / "runs" / folder.relative_to(root / PROGRESS) / "eval.json").exists():
+            under_way.append((folder, json.loads(status.read_text())))
+    references = [json.loads(p.read_text()) for p in root.glob("reference/*.json")]
+    references.sort(key=lambda r: (r["env_id"], r["delay"]))
+    return Results(root, dict(groups), under_way, references)
 
 
 def _metrics_text(folder: Path) -> str:
@@ -210,14 +230,14 @@ def _curve(folder: Path, rows: list[dict] | None = None) -> tuple[np.ndarray, np
     return np.array([p[0] for p in points]), np.array([p[1] for p in points])
 
 
-def _panel(ax: Any, groups: dict[tuple, list[dict]], results_dir: Path, setting: tuple) -> list[str]:
+def _panel(ax: Any, results: Results, setting: tuple) -> list[str]:
     """One (task, delay, demonstrations) panel: each online algorithm's validation return during
     training, mean over seeds with a band from the lowest to the highest seed; offline ones (BC) and
     the reference rows as horizontal lines at their final report-seed returns. Returns the panel's
     "algo xN seeds" notes."""
     env_id, delay, _ = setting
     notes = []
-    for (algo, *key), runs in sorted(groups.items()):
+    for (algo, *key), runs in sorted(results.groups.items()):
         if tuple(key) != setting:
             continue
         color = COLORS.get(algo, "C7")
@@ -233,9 +253,8 @@ def _panel(ax: Any, groups: dict[tuple, list[dict]], results_dir: Path, setting:
         )
         ax.plot(steps, values.mean(0), color=color, label=algo)
         ax.fill_between(steps, values.min(0), values.max(0), color=color, alpha=0.2)
-    reference = Path(results_dir) / "reference" / f"{env_id.lower()}-d{delay}.json"
-    if reference.exists():
-        for name, row in json.loads(reference.read_text())["rows"].items():
+    for reference in (r for r in results.references if (r["env_id"], r["delay"]) == (env_id, delay)):
+        for name, row in reference["rows"].items():
             ax.axhline(row["return_mean"], ls=":", lw=1, color="grey")
             ax.annotate(name, (0.99, row["return_mean"]), fontsize=6, color="grey", ha="right", va="bottom",
                         xycoords=("axes fraction", "data"))  # fmt: skip
@@ -260,7 +279,7 @@ def _shared_steps_axis(axes: list[Any]) -> None:
         ax.set_xlim(min(start for start, _ in spans), max(ends))
 
 
-def curves(results_dir: Path, figures_dir: Path) -> list[Path]:
+def curves(results: Results, figures_dir: Path) -> list[Path]:
     """One PNG grid per task, as in the paper's appendix: a panel per delay (rows) and number of
     demonstrations (columns), drawn by `_panel`, with one legend for the whole grid; a panel's corner
     says how many seeds each algorithm has there."""
@@ -269,7 +288,7 @@ def curves(results_dir: Path, figures_dir: Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    groups = _groups(results_dir)
+    groups = results.groups
     figures_dir = Path(figures_dir)
     figures_dir.mkdir(parents=True, exist_ok=True)
     paths = []
@@ -282,7 +301,7 @@ def curves(results_dir: Path, figures_dir: Path) -> list[Path]:
         for i, delay in enumerate(delays):
             for j, n_traj in enumerate(demos):
                 ax = axes[i][j]
-                notes = _panel(ax, groups, results_dir, (env_id, delay, n_traj))
+                notes = _panel(ax, results, (env_id, delay, n_traj))
                 if not notes:
                     ax.set_axis_off()
                     continue
@@ -306,18 +325,7 @@ def curves(results_dir: Path, figures_dir: Path) -> list[Path]:
     return paths
 
 
-def under_way(results_dir: Path) -> list[tuple[Path, dict]]:
-    """The snapshots (folder, progress.json) of runs not filed yet, in a stable order."""
-    results_dir = Path(results_dir)
-    found = []
-    for status in sorted(results_dir.glob(f"{PROGRESS}/*/*/*/progress.json")):
-        folder = status.parent
-        if not (results_dir / "runs" / folder.relative_to(results_dir / PROGRESS) / "eval.json").exists():
-            found.append((folder, json.loads(status.read_text())))
-    return found
-
-
-def progress_curves(results_dir: Path, figures_dir: Path) -> list[Path]:
+def progress_curves(results: Results, figures_dir: Path) -> list[Path]:
     """One PNG per run under way: its validation return so far on an axis to its whole budget, with
     the dataset's expert return and the paper's figure for the same cell, when it has one."""
     import matplotlib
@@ -326,7 +334,7 @@ def progress_curves(results_dir: Path, figures_dir: Path) -> list[Path]:
     import matplotlib.pyplot as plt
 
     paths = []
-    for folder, status in under_way(results_dir):
+    for folder, status in results.under_way:
         steps, values = _curve(folder)
         fig, ax = plt.subplots(figsize=(6.4, 4.0))
         ax.plot(steps, values, color=COLORS.get(status["algo"], "C7"), marker=".", label=status["algo"])
@@ -351,7 +359,7 @@ def progress_curves(results_dir: Path, figures_dir: Path) -> list[Path]:
         fig.savefig(path, dpi=110)
         plt.close(fig)
         paths.append(path)
-    for (algo, env_id, delay, n_traj), runs in _groups(results_dir).items():  # filed since: stale
+    for (algo, env_id, delay, n_traj), runs in results.groups.items():  # filed since: stale
         for run in runs:
             (Path(figures_dir) / _progress_figure(algo, env_id, delay, n_traj, run["result"]["seed"])).unlink(
                 missing_ok=True
@@ -367,22 +375,22 @@ def write_report(results_dir: Path, out: Path, figures_dir: Path, latex: Path) -
     """`idrl report`: the Markdown report at `out` (figures in `figures_dir`) and the LaTeX tables at
     `latex`, from `results_dir` alone; returns the number of figures. `IdrlError`, with nothing
     written, when `results_dir` holds neither filed runs nor runs under way."""
-    results_dir = Path(results_dir)
-    if not _groups(results_dir) and not under_way(results_dir):
+    results = read_results(results_dir)
+    if not results.groups and not results.under_way:
         raise IdrlError(
             f"{results_dir} holds no filed runs (runs/<algo>/<dataset>/<run>/eval.json) and no snapshots: "
             "file finished runs with `idrl results add RUN_DIR`, or run `idrl sweep`"
         )
-    paths = curves(results_dir, figures_dir)
-    progress = progress_curves(results_dir, figures_dir)
-    text = render(results_dir, paths, relative_to=Path(out).parent, progress_figures=progress)
+    paths = curves(results, figures_dir)
+    progress = progress_curves(results, figures_dir)
+    text = render(results, paths, relative_to=Path(out).parent, progress_figures=progress)
     write_text_atomic(Path(out), text)
-    write_text_atomic(Path(latex), render_latex(results_dir))
+    write_text_atomic(Path(latex), render_latex(results))
     return len(paths) + len(progress)
 
 
-def _under_way_lines(results_dir: Path, figures: list[Path], base: Path) -> list[str]:
-    runs = under_way(results_dir)
+def _under_way_lines(results: Results, figures: list[Path], base: Path) -> list[str]:
+    runs = results.under_way
     if not runs:
         return []
     lines = ["", "## Runs under way", "",
@@ -408,25 +416,20 @@ def _under_way_lines(results_dir: Path, figures: list[Path], base: Path) -> list
     return lines
 
 
-def _references(results_dir: Path) -> list[dict]:
-    references = [json.loads(p.read_text()) for p in Path(results_dir).glob("reference/*.json")]
-    return sorted(references, key=lambda r: (r["env_id"], r["delay"]))
-
-
-def render_latex(results_dir: Path) -> str:
+def render_latex(results: Results) -> str:
     """The paper-layout tables as LaTeX, from the result files alone."""
-    return tables.latex(_groups(results_dir))
+    return tables.latex(results.groups)
 
 
 def render(
-    results_dir: Path,
+    results: Results,
     figures: list[Path] | None = None,
     relative_to: Path | None = None,
     progress_figures: list[Path] | None = None,
 ) -> str:
     """docs/results.md: one row per (algorithm, task, delay, demonstrations), mean and std over seeds;
     then the runs under way, apart."""
-    groups = _groups(results_dir)
+    groups, results_dir = results.groups, results.root
     lines = [
         "# Results",
         "",
@@ -457,7 +460,7 @@ def render(
             f"| {algo} | {env_id} | {delay} | {n_traj} | {len(runs)} | {returns.mean():.2f} +- {returns.std():.2f} | "
             f"{best} | {'-' if expert is None else f'{expert:.2f}'} | {cited} |"
         )
-    references = _references(results_dir)
+    references = results.references
     lines += ["", "## In the paper's layout", "",
               "Table 1's layout (by delay, one table per number of demonstrations) and Table 2's (by number of",
               "demonstrations, one table per delay): final return on the report seeds, mean ± std over seeds",
@@ -489,7 +492,7 @@ def render(
                   "validation return during training (mean over seeds, band from the lowest to the highest seed);",
                   "dashed: offline methods at their final return; dotted: the reference rows.", ""]  # fmt: skip
         lines += [f"![{p.stem}]({os.path.relpath(p, base)})" for p in figures]
-    lines += _under_way_lines(results_dir, progress_figures or [], base)
+    lines += _under_way_lines(results, progress_figures or [], base)
     variants = sorted(p.parent for p in Path(results_dir).glob("variants/*/README.md"))
     if variants:
         lines += ["", "## Variants", "",

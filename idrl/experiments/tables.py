@@ -1,7 +1,7 @@
 """The paper's table layouts (Table 1: by delay; Table 2: by demonstrations), normalised scores, and
 the interquartile mean with stratified bootstrap intervals (as rliable does), in Markdown and LaTeX.
 
-Input: the filed runs grouped by (algorithm, task, delay, demonstrations), as `report._groups`
+Input: the filed runs grouped by (algorithm, task, delay, demonstrations), as `report.read_results`
 returns them, and the reference rows. Every figure comes from those files.
 """
 
