@@ -187,11 +187,12 @@ class Results:
     root: Path
     groups: dict[tuple, list[dict]]  # filed runs by (algorithm, task, delay, demonstrations)
     under_way: list[tuple[Path, dict]]  # (snapshot folder, progress.json) of runs not filed yet
-    references: list[dict]  # reference rows (random, zero action, oracle) by task and delay
+    references: dict[tuple[str, int], dict]  # reference rows (random, zero action, oracle) by (task, delay)
+    variants: list[tuple[Path, str]]  # (folder, title) of the variants filed apart
 
 
 def read_results(results_dir: Path) -> Results:
-    """Read the filed runs, the snapshots of runs under way and the reference rows, once."""
+    """Read the filed runs, the snapshots of runs under way, the reference rows and the variants, once."""
     root = Path(results_dir)
     groups: dict[tuple, list[dict]] = defaultdict(list)
     for eval_file in sorted(root.glob("runs/*/*/*/eval.json")):
@@ -206,9 +207,13 @@ def read_results(results_dir: Path) -> Results:
         folder = status.parent
         if not (root / "runs" / folder.relative_to(root / PROGRESS) / "eval.json").exists():
             under_way.append((folder, json.loads(status.read_text())))
-    references = [json.loads(p.read_text()) for p in root.glob("reference/*.json")]
-    references.sort(key=lambda r: (r["env_id"], r["delay"]))
-    return Results(root, dict(groups), under_way, references)
+    rows = (json.loads(p.read_text()) for p in root.glob("reference/*.json"))
+    references = {(r["env_id"], r["delay"]): r for r in sorted(rows, key=lambda r: (r["env_id"], r["delay"]))}
+    variants = [
+        (readme.parent, readme.read_text().splitlines()[0].lstrip("# ").strip())
+        for readme in sorted(root.glob("variants/*/README.md"))
+    ]
+    return Results(root, dict(groups), under_way, references, variants)
 
 
 def _metrics_text(folder: Path) -> str:
@@ -253,8 +258,8 @@ def _panel(ax: Any, results: Results, setting: tuple) -> list[str]:
         )
         ax.plot(steps, values.mean(0), color=color, label=algo)
         ax.fill_between(steps, values.min(0), values.max(0), color=color, alpha=0.2)
-    for reference in (r for r in results.references if (r["env_id"], r["delay"]) == (env_id, delay)):
-        for name, row in reference["rows"].items():
+    if (env_id, delay) in results.references:
+        for name, row in results.references[env_id, delay]["rows"].items():
             ax.axhline(row["return_mean"], ls=":", lw=1, color="grey")
             ax.annotate(name, (0.99, row["return_mean"]), fontsize=6, color="grey", ha="right", va="bottom",
                         xycoords=("axes fraction", "data"))  # fmt: skip
@@ -429,11 +434,11 @@ def render(
 ) -> str:
     """docs/results.md: one row per (algorithm, task, delay, demonstrations), mean and std over seeds;
     then the runs under way, apart."""
-    groups, results_dir = results.groups, results.root
+    groups = results.groups
     lines = [
         "# Results",
         "",
-        f"Rendered by `idrl report` from the files under `{Path(results_dir).as_posix()}/runs/` alone. Each run's final policy was",
+        f"Rendered by `idrl report` from the files under `{results.root.as_posix()}/runs/` alone. Each run's final policy was",
         f"evaluated by `idrl results add` on the report seeds ({REPORT_EPISODES} deterministic episodes in the",
         "delayed environment; training validated on other seeds). Commands, configs, commits and hardware",
         'are in each run\'s folder. "Best on validation": the policy each run kept as its best on the validation',
@@ -460,12 +465,12 @@ def render(
             f"| {algo} | {env_id} | {delay} | {n_traj} | {len(runs)} | {returns.mean():.2f} +- {returns.std():.2f} | "
             f"{best} | {'-' if expert is None else f'{expert:.2f}'} | {cited} |"
         )
-    references = results.references
+    references = list(results.references.values())
     lines += ["", "## In the paper's layout", "",
               "Table 1's layout (by delay, one table per number of demonstrations) and Table 2's (by number of",
               "demonstrations, one table per delay): final return on the report seeds, mean ± std over seeds",
               "(their number in parentheses), the best algorithm of each row in bold."]  # fmt: skip
-    lines += tables.markdown(groups, {(r["env_id"], r["delay"]): r for r in references})
+    lines += tables.markdown(groups, results.references)
     if references:
         lines += [
             "",
@@ -493,14 +498,11 @@ def render(
                   "dashed: offline methods at their final return; dotted: the reference rows.", ""]  # fmt: skip
         lines += [f"![{p.stem}]({os.path.relpath(p, base)})" for p in figures]
     lines += _under_way_lines(results, progress_figures or [], base)
-    variants = sorted(p.parent for p in Path(results_dir).glob("variants/*/README.md"))
-    if variants:
+    if results.variants:
         lines += ["", "## Variants", "",
                   "Runs of other settings or of an earlier rule, filed apart so that the tables above hold the",
                   "current algorithms only; each folder's README says what differs and how its report is made.", ""]  # fmt: skip
-        for folder in variants:
-            title = folder.joinpath("README.md").read_text().splitlines()[0].lstrip("# ").strip()
-            lines.append(f"- `{folder.as_posix()}`: {title}")
+        lines += [f"- `{folder.as_posix()}`: {title}" for folder, title in results.variants]
     lines += ["", "Runs:", ""]
     for runs in groups.values():
         for r in runs:
