@@ -250,7 +250,10 @@ def expert_teacher(env_id: str, out: str | None, resume: bool, quiet: bool, **op
 @click.option("--env", "env_id", default="InvertedPendulum-v4", show_default=True, help="Gymnasium task id.")
 @click.option("--delay", type=int, required=True, help="Constant observation delay D (steps).")
 @click.option("--steps", type=int, default=200_000, show_default=True, help="VDPO environment steps.")
-@click.option("--teacher-steps", type=int, default=None, help="Teacher steps [default: the task's budget].")
+@click.option(
+    "--teacher-steps", type=int, default=None,
+    help="Teacher steps, when one is trained [default: the task's budget; a shipped teacher is used if there is one].",
+)  # fmt: skip
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--eval-every", type=int, default=10_000, show_default=True)
 @threads_option
@@ -304,6 +307,20 @@ def expert_ship(run_dir: str, teacher_dir: str) -> None:
         )
 
 
+@expert.command("ship-teacher")
+@click.argument("run_dir", type=click.Path(exists=True, file_okay=False))
+def expert_ship_teacher(run_dir: str) -> None:
+    """Evaluate a finished teacher run on the report seeds and ship it, so that no later machine
+    trains the task's teacher again (`idrl expert train` restores it)."""
+    from idrl.experts.zoo import ship_teacher
+
+    entry = ship_teacher(Path(run_dir))
+    ev = entry.card["evaluation"]
+    click.echo(
+        f"shipped the {entry.env_id} teacher: {ev['return_mean']:.2f} +- {ev['return_std']:.2f} -> {entry.path}"
+    )
+
+
 @expert.command("report")
 @click.option("--out", type=click.Path(dir_okay=False), default="docs/experts.md", show_default=True)
 @click.option(
@@ -322,10 +339,10 @@ def expert_report(out: str, runs: str) -> None:
 
 @expert.command("list")
 def expert_list() -> None:
-    """The shipped experts."""
-    from idrl.experts.zoo import list_experts
+    """The shipped experts, then the shipped teachers."""
+    from idrl.experts.zoo import list_experts, list_teachers
 
-    for e in list_experts():
+    for e in [*list_experts(), *list_teachers()]:
         ev = e.card["evaluation"]
         click.echo(
             f"{e.env_id:22s} D={e.delay:<3d} return {ev['return_mean']:9.2f} +- {ev['return_std']:7.2f}  {e.path}"

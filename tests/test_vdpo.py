@@ -13,9 +13,10 @@ from helpers import assert_same_policy
 from idrl.data.collect import CollectConfig, collect
 from idrl.data.loader import load_dataset
 from idrl.errors import IdrlError
+from idrl.experts import vdpo as vdpo_module
 from idrl.experts import zoo
-from idrl.experts.teacher import actor_spec
-from idrl.experts.vdpo import VDPOConfig, gaussian_kl, train_vdpo
+from idrl.experts.teacher import TeacherConfig, actor_spec
+from idrl.experts.vdpo import VDPOConfig, gaussian_kl, train_expert, train_vdpo
 from idrl.policy import ActorPolicy, load_policy, save_policy
 
 
@@ -27,8 +28,8 @@ def teacher(tmp_path: Path) -> Path:
         "sac-teacher", "Pendulum-v1", 0, "delayed", 3, 1, (32, 32), np.array([-2.0]), np.array([2.0])
     )
     folder = save_policy(ActorPolicy.build(spec), tmp_path / "teacher" / "best")
-    (folder.parent / "config.json").write_text(json.dumps({"env_id": "Pendulum-v1"}))
-    (folder.parent / "result.json").write_text(json.dumps({"best_validation_return": 0.0}))
+    (folder.parent / "config.json").write_text(json.dumps({"env_id": "Pendulum-v1", "seed": 0}))
+    (folder.parent / "result.json").write_text(json.dumps({"best_validation_return": 0.0, "steps": 10}))
     return folder
 
 
@@ -102,3 +103,30 @@ def test_ship_then_collect_with_the_expert(
         "## Trained, not shipped" in text and "| Pendulum-v1 | 3 | 400 | 0 | -812.50 | -813.50 | - |" in text
     )
     assert "| Pendulum-v1 | 2 | 400 |" not in text
+
+
+def test_a_shipped_teacher_is_restored_instead_of_trained(
+    teacher: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(zoo, "TEACHERS", tmp_path / "teachers")
+    monkeypatch.setattr(zoo, "REPORT_EPISODES", 2)
+    entry = zoo.ship_teacher(teacher.parent)
+    assert entry.path.name == "pendulum-v1-s0" and entry.card["evaluation"]["episodes"] == 2
+
+    def train_teacher(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the shipped teacher was trained again")
+
+    monkeypatch.setattr(vdpo_module, "train_teacher", train_teacher)
+    run_dir, result = train_expert(
+        TeacherConfig(env_id="Pendulum-v1"), tiny(teacher, 400), tmp_path / "runs", progress=False
+    )
+    restored = tmp_path / "runs" / "pendulum-v1" / "teacher-s0"
+    assert_same_policy(teacher, restored / "best")
+    assert json.loads((restored / "result.json").read_text()) == entry.card["result"]
+    assert json.loads((run_dir / "config.json").read_text())["teacher"] == str(restored / "best")
+    assert result["steps"] == 400
+    assert not zoo.restore_teacher("Pendulum-v1", 0, restored)  # an existing run is left alone
+    text = zoo.report(zoo=tmp_path / "no-zoo", runs=tmp_path / "no-runs")
+    assert "## Shipped teachers" in text and "| Pendulum-v1 | 0 | " in text
+    with pytest.raises(IdrlError, match="not a delay-free teacher run"):
+        zoo.ship_teacher(run_dir)

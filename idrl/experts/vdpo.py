@@ -34,6 +34,7 @@ from idrl.delay import augmented_space, check_delay
 from idrl.envs import task_spaces
 from idrl.errors import IdrlError
 from idrl.experts.teacher import TeacherConfig, actor_spec, teacher_loop, train_teacher
+from idrl.experts.zoo import restore_teacher
 from idrl.nets import SquashedGaussianActor
 from idrl.policy import ActorPolicy, PolicySpec, load_policy
 from idrl.threads import check_threads
@@ -173,16 +174,21 @@ def train_vdpo(config: VDPOConfig, run_dir: Path, resume: bool = False, progress
 def train_expert(
     teacher: TeacherConfig, vdpo: VDPOConfig, root: Path, resume: bool = False, progress: bool = True
 ) -> tuple[Path, dict]:
-    """`idrl expert train`: the task's teacher in root/<task>/teacher-s<seed> (trained, or resumed
-    from its checkpoint, unless finished), then the VDPO expert in root/<task>/vdpo-d<D>-s<seed>
-    distilled from its best policy (`vdpo.teacher` is set here). Both configs are checked before
-    either trains, so a bad VDPO option fails at once, not after hours of teacher training."""
+    """`idrl expert train`: the task's teacher in root/<task>/teacher-s<seed> (restored from the
+    shipped teachers, or trained, or resumed from its checkpoint, unless finished), then the VDPO
+    expert in root/<task>/vdpo-d<D>-s<seed> distilled from its best policy (`vdpo.teacher` is set
+    here). Both configs are checked before either trains, so a bad VDPO option fails at once, not
+    after hours of teacher training."""
     task_dir = Path(root) / teacher.env_id.lower()
     teacher_dir = task_dir / f"teacher-s{teacher.seed}"
     vdpo = replace(vdpo, teacher=str(teacher_dir / "best"))
     teacher_loop(teacher)  # each raises IdrlError on a bad option
     vdpo_loop(vdpo)
     check_threads(vdpo.threads)
+    if restore_teacher(teacher.env_id, teacher.seed, teacher_dir) and progress:
+        print(
+            f"teacher: the shipped {teacher.env_id} teacher (seed {teacher.seed}), restored into {teacher_dir}"
+        )
     if not (teacher_dir / "result.json").exists():
         train_teacher(
             teacher, teacher_dir, resume=(teacher_dir / "checkpoint.pt").exists(), progress=progress

@@ -4,6 +4,11 @@ Each expert is a folder ``zoo/<task>-d<D>/`` holding the policy (``policy.json``
 ``model.safetensors``) and ``card.json``: task, delay, training steps and wall time, hardware, the
 commands, the commit, and the return over 20+ deterministic episodes in the delayed environment on
 the report seeds (never used for any selection), beside the teacher's return.
+
+The delay-free SAC teachers are shipped too, in ``teachers/<task>-s<seed>/`` (same files): a
+locomotion teacher costs hours of CPU, run folders live on one machine's disk, and every later
+delay's expert is distilled from the task's teacher, so `idrl expert train` restores a shipped
+teacher instead of training it again.
 """
 
 from __future__ import annotations
@@ -17,11 +22,12 @@ from typing import Any
 from idrl.errors import IdrlError
 from idrl.fileutil import activity, atomic_dir
 from idrl.policy import SPEC_FILE, WEIGHTS_FILE, ActorPolicy, load_policy
-from idrl.provenance import git_commit, hardware
+from idrl.provenance import git_commit, hardware, software_versions
 from idrl.train.evaluate import evaluate
 from idrl.train.logger import last_step, latest
 
 ZOO = Path(__file__).parent / "zoo"
+TEACHERS = Path(__file__).parent / "teachers"
 CARD_FILE = "card.json"
 REPORT_SEED = 2  # the evaluator's seed set for reported figures (validation uses 1)
 REPORT_EPISODES = 20
@@ -61,9 +67,11 @@ def find_expert(env_id: str, delay: int, zoo: Path | None = None) -> ZooEntry:
 
 
 def evaluate_policy(
-    policy: ActorPolicy, episodes: int = REPORT_EPISODES, seed: int = REPORT_SEED
+    policy: ActorPolicy, episodes: int | None = None, seed: int = REPORT_SEED
 ) -> dict[str, Any]:
-    """Deterministic return in the policy's own delayed task, on the report seeds."""
+    """Deterministic return in the policy's own delayed task, on the report seeds (`REPORT_EPISODES`
+    episodes unless told)."""
+    episodes = REPORT_EPISODES if episodes is None else episodes
     if episodes < 1:
         raise IdrlError(f"--episodes must be at least 1, got {episodes}")
     spec = policy.spec
@@ -73,12 +81,83 @@ def evaluate_policy(
     return {"return_mean": result.mean, "return_std": result.std, "episodes": episodes, "seed_set": seed}
 
 
+def _check_finished(*folders: Path) -> None:
+    for folder in folders:
+        if not (folder / "result.json").exists() or not (folder / "config.json").exists():
+            raise IdrlError(f"{folder} holds no finished run (no result.json): finish it with --resume first")
+
+
+def teacher_key(env_id: str, seed: int) -> str:
+    return f"{env_id.lower()}-s{seed}"
+
+
+def list_teachers(teachers: Path | None = None) -> list[ZooEntry]:
+    """Every shipped teacher (delay 0), sorted by task and seed."""
+    entries = []
+    for card_file in sorted((teachers or TEACHERS).glob(f"*/{CARD_FILE}")):
+        card = json.loads(card_file.read_text())
+        entries.append(ZooEntry(card["env_id"], 0, card_file.parent, card))
+    return sorted(entries, key=lambda e: (e.env_id, e.card["seed"]))
+
+
+def ship_teacher(teacher_dir: Path, teachers: Path | None = None) -> ZooEntry:
+    """Evaluate a finished teacher run's best policy on the report seeds and copy it, with a card
+    holding its config and result, onto the teacher shelf."""
+    teacher_dir = Path(teacher_dir)
+    _check_finished(teacher_dir)
+    policy = load_policy(teacher_dir / "best")
+    if policy.spec.delay != 0:
+        raise IdrlError(
+            f"{teacher_dir} is not a delay-free teacher run (its policy has delay {policy.spec.delay})"
+        )
+    config = json.loads((teacher_dir / "config.json").read_text())
+    result = json.loads((teacher_dir / "result.json").read_text())
+    card = {
+        "env_id": policy.spec.env_id,
+        "seed": config["seed"],
+        "algorithm": "sac (delay-free, on the true state)",
+        "evaluation": evaluate_policy(policy),
+        "policy_sha256": policy.checkpoint_hash,
+        "selected": "best/ (best mean return on the validation seeds)",
+        "config": config,
+        "result": result,
+        "commands": [
+            f"idrl expert teacher --env {policy.spec.env_id} --steps {result['steps']} --seed {config['seed']}",
+            f"idrl expert ship-teacher {teacher_dir}",
+        ],
+        "git_commit": git_commit(),
+        "hardware": hardware(),
+        "software": software_versions(),  # the evaluation's: MuJoCo releases move returns a little
+    }
+    target = (teachers or TEACHERS) / teacher_key(policy.spec.env_id, config["seed"])
+    with atomic_dir(target, replace=True) as tmp:
+        for name in (SPEC_FILE, WEIGHTS_FILE):
+            shutil.copy2(teacher_dir / "best" / name, tmp / name)
+        (tmp / CARD_FILE).write_text(json.dumps(card, indent=2) + "\n")
+    return ZooEntry(policy.spec.env_id, 0, target, card)
+
+
+def restore_teacher(env_id: str, seed: int, run_dir: Path, teachers: Path | None = None) -> bool:
+    """Make `run_dir` the finished teacher run of the shipped teacher for (task, seed), if one is
+    shipped and `run_dir` holds no run yet (an unfinished local run is left to resume); True if restored."""
+    shipped = (teachers or TEACHERS) / teacher_key(env_id, seed)
+    run_dir = Path(run_dir)
+    if not (shipped / CARD_FILE).exists() or run_dir.exists():
+        return False
+    card = json.loads((shipped / CARD_FILE).read_text())
+    with atomic_dir(run_dir) as tmp:
+        (tmp / "best").mkdir()
+        for name in (SPEC_FILE, WEIGHTS_FILE):
+            shutil.copy2(shipped / name, tmp / "best" / name)
+        (tmp / "config.json").write_text(json.dumps(card["config"], indent=2) + "\n")
+        (tmp / "result.json").write_text(json.dumps(card["result"], indent=2) + "\n")
+    return True
+
+
 def ship(run_dir: Path, teacher_dir: Path, zoo: Path | None = None, which: str = "best") -> ZooEntry:
     """Evaluate a finished VDPO run's policy on the report seeds and copy it, with its card, into the zoo."""
     run_dir, teacher_dir = Path(run_dir), Path(teacher_dir)
-    for folder in (run_dir, teacher_dir):
-        if not (folder / "result.json").exists() or not (folder / "config.json").exists():
-            raise IdrlError(f"{folder} holds no finished run (no result.json): finish it with --resume first")
+    _check_finished(run_dir, teacher_dir)
     policy = load_policy(run_dir / which)
     teacher = load_policy(teacher_dir / "best")
     run_config = json.loads((run_dir / "config.json").read_text())
@@ -105,6 +184,7 @@ def ship(run_dir: Path, teacher_dir: Path, zoo: Path | None = None, which: str =
         ],
         "git_commit": git_commit(),
         "hardware": hardware(),
+        "software": software_versions(),  # the evaluation's: MuJoCo releases move returns a little
     }
     target = (zoo or ZOO) / zoo_key(spec.env_id, spec.delay)
     with atomic_dir(target, replace=True) as tmp:
@@ -151,7 +231,7 @@ def runs_under_way(runs: Path) -> list[dict[str, Any]]:
     return found
 
 
-def report(zoo: Path | None = None, runs: Path = Path("runs/experts")) -> str:
+def report(zoo: Path | None = None, runs: Path = Path("runs/experts"), teachers: Path | None = None) -> str:
     """docs/experts.md: every shipped expert beside the paper's, rendered from the cards alone, then
     the VDPO runs under `runs` that were not shipped, from their result files, and the runs there
     still under way."""
@@ -183,6 +263,27 @@ def report(zoo: Path | None = None, runs: Path = Path("runs/experts")) -> str:
         "depart from the reference VDPO code: see the docstring of `idrl/experts/vdpo.py`.",
         "",
     ]
+    shelf = list_teachers(teachers)
+    if shelf:
+        lines += [
+            "## Shipped teachers",
+            "",
+            "The delay-free SAC teachers in `idrl/experts/teachers/*/` (`idrl expert ship-teacher`), from",
+            "which every delay's expert is distilled; `idrl expert train` restores the task's teacher from",
+            f"here instead of training it. Return: {REPORT_EPISODES} deterministic episodes on the report seeds.",
+            "",
+            "| task | seed | return (mean +- std) | best validation return | steps | wall time (s) | commit |",
+            "|---|---:|---:|---:|---:|---:|---|",
+        ]
+        for e in shelf:
+            ev, result = e.card["evaluation"], e.card["result"]
+            wall = result.get("wall_s")
+            lines.append(
+                f"| {e.env_id} | {e.card['seed']} | {ev['return_mean']:.2f} +- {ev['return_std']:.2f} | "
+                f"{result['best_validation_return']:.2f} | {result['steps']} | "
+                f"{'-' if wall is None else f'{wall:.0f}'} | `{(result.get('git_commit') or '-')[:10]}` |"
+            )
+        lines.append("")
     unshipped = unshipped_runs(runs, zoo)
     if unshipped:
         lines += [
