@@ -251,6 +251,10 @@ def expert_teacher(env_id: str, out: str | None, resume: bool, quiet: bool, **op
 @click.option("--delay", type=int, required=True, help="Constant observation delay D (steps).")
 @click.option("--steps", type=int, default=200_000, show_default=True, help="VDPO environment steps.")
 @click.option(
+    "--belief", type=click.Choice(["head", "rollout"]), default="head", show_default=True,
+    help="The belief of the current state: an MLP head on the policy, or a one-step model rolled out.",
+)  # fmt: skip
+@click.option(
     "--teacher-steps", type=int, default=None,
     help="Teacher steps, when one is trained [default: the task's budget; a shipped teacher is used if there is one].",
 )  # fmt: skip
@@ -261,8 +265,8 @@ def expert_teacher(env_id: str, out: str | None, resume: bool, quiet: bool, **op
 @click.option("--resume", is_flag=True, help="Continue stopped runs from their checkpoints.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def expert_train(
-    env_id: str, delay: int, steps: int, teacher_steps: int | None, seed: int, eval_every: int, threads: int,
-    root: str, resume: bool, quiet: bool,
+    env_id: str, delay: int, steps: int, belief: str, teacher_steps: int | None, seed: int, eval_every: int,
+    threads: int, root: str, resume: bool, quiet: bool,
 ) -> None:  # fmt: skip
     """Train the task's teacher (once, shared by all delays) and the VDPO expert for DELAY."""
     from idrl.delay import check_delay
@@ -276,7 +280,7 @@ def expert_train(
         env_id=env_id, steps=teacher_steps, seed=seed, eval_every=eval_every, threads=threads
     )
     config = VDPOConfig(env_id=env_id, delay=delay, teacher="", steps=steps, seed=seed, eval_every=eval_every,
-                        threads=threads)  # fmt: skip
+                        threads=threads, belief=belief)  # fmt: skip
     run_dir, result = train_expert(teacher, config, Path(root), resume=resume, progress=not quiet)
     click.echo(
         f"vdpo {env_id} D={delay}: validation return {result['final_validation_return']:.1f} -> {run_dir}"

@@ -93,6 +93,13 @@ def augment(state: Any, window: Any) -> Any:
     return torch.cat([state, flat.to(state.dtype)], dim=-1)
 
 
+def split_augmented(x: Any, state_dim: int, delay: int) -> tuple[Any, Any]:
+    """The inverse of `augment`: delayed states (..., S) and action windows (..., D, A) of flat
+    augmented states (..., S + D A), numpy arrays or torch tensors (views, no copies)."""
+    state, flat = x[..., :state_dim], x[..., state_dim:]
+    return state, flat.reshape(*flat.shape[:-1], delay, flat.shape[-1] // max(delay, 1))
+
+
 def augmented_space(
     observation_space: gym.spaces.Box, action_space: gym.spaces.Box, delay: int
 ) -> gym.spaces.Box:

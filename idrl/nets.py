@@ -7,6 +7,8 @@ import math
 import torch
 from torch import nn
 
+from idrl.delay import split_augmented
+
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0  # the SAC range of the reference code, via a tanh rescale
 
 
@@ -98,3 +100,78 @@ class TwinQ(nn.Module):
     def forward(self, obs: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         x = torch.cat([obs, action], dim=-1)
         return self.q1(x).squeeze(-1), self.q2(x).squeeze(-1)
+
+
+class RolloutBelief(nn.Module):
+    """A belief of s_{t-D+1}, ..., s_t given x_t = (s_{t-D}, a_{t-D..t-1}): a one-step dynamics model
+    rolled forward over the pending actions, s'_{k+1} = s'_k + sigma_delta * f((s'_k - mu) / sigma, a_k).
+
+    The scales (state mean and std, std of one-step changes) are buffers set from data
+    (`set_scale`), so that a state's large dimensions (velocities) do not drown the small ones.
+    """
+
+    def __init__(self, state_dim: int, act_dim: int, delay: int, hidden: tuple[int, ...]) -> None:
+        super().__init__()
+        self.state_dim, self.delay = state_dim, delay
+        self.net = mlp(state_dim + act_dim, state_dim, hidden)
+        self.register_buffer("state_mean", torch.zeros(state_dim))
+        self.register_buffer("state_std", torch.ones(state_dim))
+        self.register_buffer("delta_std", torch.ones(state_dim))
+
+    @torch.no_grad()
+    def set_scale(self, states: torch.Tensor, deltas: torch.Tensor, floor: float = 1e-3) -> None:
+        """Scales from rows of states (N, S) and of one-step state changes (N, S)."""
+        self.state_mean.copy_(states.mean(0))
+        self.state_std.copy_(states.std(0).clamp_min(floor))
+        self.delta_std.copy_(deltas.std(0).clamp_min(floor))
+
+    def normalise(self, state: torch.Tensor) -> torch.Tensor:
+        return (state - self.state_mean) / self.state_std
+
+    def step(self, state: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """The predicted next state (any leading shape)."""
+        return state + self.delta_std * self.net(torch.cat([self.normalise(state), action], -1))
+
+    def rollout(self, x: torch.Tensor) -> torch.Tensor:
+        """Predicted s_{t-D+1}, ..., s_t, shape (..., D, S): the model applied D times to its own output."""
+        state, actions = split_augmented(x, self.state_dim, self.delay)
+        predicted = []
+        for k in range(self.delay):
+            state = self.step(state, actions[..., k, :])
+            predicted.append(state)
+        return torch.stack(predicted, -2)
+
+    def loss(self, x: torch.Tensor, next_state: torch.Tensor) -> torch.Tensor:
+        """One-step squared error, in units of each state's std, of the first transition of x's window,
+        (s_{t-D}, a_{t-D}) -> s_{t-D+1}. Every transition is the first one of some row, so this sees
+        all of them at a D-th of the cost of training on whole windows."""
+        state, actions = split_augmented(x, self.state_dim, self.delay)
+        return (((self.step(state, actions[..., 0, :]) - next_state) / self.state_std) ** 2).mean()
+
+
+class BeliefActor(SquashedGaussianActor):
+    """The squashed-Gaussian actor on (x_t, the belief's s_t): a delayed policy that sees its own
+    prediction of the current state beside what it observed. The belief is trained by its own loss
+    only (the policy's gradient stops at the prediction), as the reference VDPO freezes its belief
+    during the policy updates."""
+
+    def __init__(
+        self,
+        obs_dim: int,
+        state_dim: int,
+        act_dim: int,
+        delay: int,
+        hidden: tuple[int, ...],
+        belief_hidden: tuple[int, ...],
+        action_low: torch.Tensor,
+        action_high: torch.Tensor,
+    ) -> None:
+        super().__init__(obs_dim + state_dim, act_dim, hidden, action_low, action_high)
+        self.belief = RolloutBelief(state_dim, act_dim, delay, belief_hidden)
+
+    def features_given(self, obs: torch.Tensor, belief: torch.Tensor) -> torch.Tensor:
+        """The last hidden layer given the belief's predicted s_t (so training computes it once)."""
+        return self.trunk[:-1](torch.cat([obs, self.belief.normalise(belief.detach())], -1))
+
+    def features(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.features_given(obs, self.belief.rollout(obs)[..., -1, :])

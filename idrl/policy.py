@@ -21,7 +21,7 @@ from safetensors.torch import load_file, save_file
 
 from idrl.delay import ObservationMode, check_delay, parse_pre_actions
 from idrl.errors import IdrlError
-from idrl.nets import SquashedGaussianActor
+from idrl.nets import BeliefActor, SquashedGaussianActor
 
 POLICY_FORMAT_VERSION = 1
 SPEC_FILE = "policy.json"
@@ -88,10 +88,14 @@ class PolicySpec:
     obs_mean: tuple[float, ...] | None = None
     obs_std: tuple[float, ...] | None = None
     obs_clip: float = 10.0
+    # A belief the actor computes from its augmented input (`idrl.nets.BeliefActor`): "rollout",
+    # a one-step dynamics model of `belief_hidden` rolled over the pending actions; None: plain actor.
+    belief: str | None = None
+    belief_hidden: tuple[int, ...] = ()
 
     @staticmethod
     def from_dict(raw: dict) -> PolicySpec:
-        fields = {**raw, "hidden": tuple(raw["hidden"])}
+        fields = {**raw, "hidden": tuple(raw["hidden"]), "belief_hidden": tuple(raw.get("belief_hidden", ()))}
         fields["action_low"], fields["action_high"] = tuple(raw["action_low"]), tuple(raw["action_high"])
         for key in ("obs_mean", "obs_std"):
             if fields.get(key) is not None:
@@ -121,12 +125,17 @@ class ActorPolicy:
 
     @staticmethod
     def build(spec: PolicySpec) -> ActorPolicy:
-        actor = SquashedGaussianActor(
-            spec.obs_dim,
-            spec.act_dim,
-            spec.hidden,
-            torch.tensor(spec.action_low, dtype=torch.float32),
-            torch.tensor(spec.action_high, dtype=torch.float32),
+        low = torch.tensor(spec.action_low, dtype=torch.float32)
+        high = torch.tensor(spec.action_high, dtype=torch.float32)
+        if spec.belief is None:
+            return ActorPolicy(
+                spec, SquashedGaussianActor(spec.obs_dim, spec.act_dim, spec.hidden, low, high)
+            )
+        if spec.belief != "rollout" or spec.observation != ObservationMode.AUGMENTED.value or spec.delay < 1:
+            raise ValueError(f"belief {spec.belief!r} needs 'rollout', augmented observations and a delay")
+        state_dim = spec.obs_dim - spec.delay * spec.act_dim
+        actor = BeliefActor(
+            spec.obs_dim, state_dim, spec.act_dim, spec.delay, spec.hidden, spec.belief_hidden, low, high
         )
         return ActorPolicy(spec, actor)
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch
@@ -12,11 +13,13 @@ from helpers import assert_same_policy
 
 from idrl.data.collect import CollectConfig, collect
 from idrl.data.loader import load_dataset
+from idrl.delay import ObservationDelay
 from idrl.errors import IdrlError
 from idrl.experts import vdpo as vdpo_module
 from idrl.experts import zoo
 from idrl.experts.teacher import TeacherConfig, actor_spec
 from idrl.experts.vdpo import VDPOConfig, gaussian_kl, train_expert, train_vdpo
+from idrl.nets import BeliefActor
 from idrl.policy import ActorPolicy, load_policy, save_policy
 
 
@@ -33,11 +36,17 @@ def teacher(tmp_path: Path) -> Path:
     return folder
 
 
-def tiny(teacher: Path, steps: int, delay: int = 2) -> VDPOConfig:
+def tiny(teacher: Path, steps: int, delay: int = 2, belief: str = "head") -> VDPOConfig:
     return VDPOConfig(
         env_id="Pendulum-v1", delay=delay, teacher=str(teacher), steps=steps, hidden=(64, 64),
         update_every=200, updates=100, eval_every=400, eval_episodes=2, checkpoint_every=200,
+        belief=belief, belief_hidden=(32, 32),
     )  # fmt: skip
+
+
+def metric(run: Path, name: str) -> list[float]:
+    rows = [json.loads(r) for r in (run / "metrics.jsonl").read_text().splitlines()]
+    return [r[name] for r in rows if name in r]
 
 
 def test_kl_closed_form() -> None:
@@ -61,10 +70,33 @@ def test_distillation_brings_the_student_to_the_teacher(teacher: Path, tmp_path:
     )
 
 
-def test_resume_repeats_the_run_exactly(teacher: Path, tmp_path: Path) -> None:
-    train_vdpo(tiny(teacher, 800), tmp_path / "straight", progress=False)
-    train_vdpo(tiny(teacher, 400), tmp_path / "resumed", progress=False)
-    train_vdpo(tiny(teacher, 800), tmp_path / "resumed", resume=True, progress=False)
+def test_the_rollout_belief_learns_the_dynamics_and_ships_inside_the_policy(
+    teacher: Path, tmp_path: Path
+) -> None:
+    train_vdpo(tiny(teacher, 1200, delay=3, belief="rollout"), tmp_path / "run", progress=False)
+    kls, mses = metric(tmp_path / "run", "train/kl"), metric(tmp_path / "run", "train/belief_mse")
+    assert kls[-1] < kls[0] / 3 and mses[-1] < mses[0] / 3
+    student = load_policy(tmp_path / "run" / "policy")
+    assert isinstance(student.actor, BeliefActor) and student.spec.belief == "rollout"
+    # the exported belief predicts Pendulum's s_t from x_t far better than "nothing moved" does
+    env = ObservationDelay(gym.make("Pendulum-v1"), delay=3, observation="augmented")
+    x, info = env.reset(seed=5)
+    xs, states = [], []
+    for _ in range(60):
+        x, *_, info = env.step(student.act(x[None])[0])
+        xs.append(x)
+        states.append(info["state"])
+    x, s = torch.as_tensor(np.array(xs)), torch.as_tensor(np.array(states))
+    with torch.no_grad():
+        predicted = student.actor.belief.rollout(x)[:, -1]
+    assert ((predicted - s) ** 2).mean() < ((x[:, :3] - s) ** 2).mean() / 2
+
+
+@pytest.mark.parametrize("belief", ["head", "rollout"])
+def test_resume_repeats_the_run_exactly(teacher: Path, tmp_path: Path, belief: str) -> None:
+    train_vdpo(tiny(teacher, 800, belief=belief), tmp_path / "straight", progress=False)
+    train_vdpo(tiny(teacher, 400, belief=belief), tmp_path / "resumed", progress=False)
+    train_vdpo(tiny(teacher, 800, belief=belief), tmp_path / "resumed", resume=True, progress=False)
     assert_same_policy(tmp_path / "straight" / "policy", tmp_path / "resumed" / "policy")
 
 

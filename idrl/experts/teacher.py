@@ -48,12 +48,15 @@ def actor_spec(
     low: np.ndarray,
     high: np.ndarray,
     pre_actions: str = "zeros",
+    belief: str | None = None,
+    belief_hidden: tuple[int, ...] = (),
 ) -> PolicySpec:
-    """The exported-policy description of a squashed-Gaussian actor."""
+    """The exported-policy description of a squashed-Gaussian actor (with a belief, if named)."""
     return PolicySpec(
         name=name, env_id=env_id, delay=delay, pre_actions=pre_actions, observation=observation,
         obs_dim=obs_dim, act_dim=act_dim, hidden=hidden,
         action_low=tuple(float(x) for x in low), action_high=tuple(float(x) for x in high),
+        belief=belief, belief_hidden=tuple(belief_hidden),
     )  # fmt: skip
 
 

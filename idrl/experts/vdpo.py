@@ -9,9 +9,12 @@ This implementation, and where it departs from the reference code (see docs/expe
 
 * the reference policy is the shipped SAC teacher, trained once per task and shared by all delays,
   so a delayed expert costs a distillation, not a new RL run;
-* the belief is an MLP head on the policy's trunk predicting s_{t-D+1}, ..., s_t (MSE), instead of a
-  3-layer transformer; trunk, belief head and policy head train jointly on KL + belief loss
-  (the reference freezes the transformer during the policy updates);
+* the belief is not the reference's 3-layer transformer but one of two lighter models
+  (`VDPOConfig.belief`): ``head``, an MLP head on the policy's trunk predicting s_{t-D+1}, ..., s_t
+  (MSE), trained jointly with the policy on KL + belief loss (enough for InvertedPendulum and
+  Hopper); or ``rollout``, a one-step dynamics model rolled over the pending actions
+  (`idrl.nets.RolloutBelief`, trained on one-step errors), whose predicted s_t the actor sees
+  beside x_t and which, as the reference's transformer, only its own loss trains;
 * the policy loss is the closed-form KL(pi_D(.|x_t) || pi_teacher(.|s_t)) between the pre-tanh
   Gaussians, as in the reference: every `update_every` environment steps, `updates` gradient steps
   on replayed data collected by the delayed policy itself (sampled actions);
@@ -35,7 +38,6 @@ from idrl.envs import task_spaces
 from idrl.errors import IdrlError
 from idrl.experts.teacher import TeacherConfig, actor_spec, teacher_loop, train_teacher
 from idrl.experts.zoo import restore_teacher
-from idrl.nets import SquashedGaussianActor
 from idrl.policy import ActorPolicy, PolicySpec, load_policy
 from idrl.threads import check_threads
 from idrl.train.loop import EnvStep, LoopConfig, prepare_run_dir, run_loop
@@ -56,7 +58,10 @@ class VDPOConfig:
     batch_size: int = 256
     update_every: int = 1_000
     updates: int = 1_000
+    belief: str = "head"  # "head" or "rollout" (see the module docstring)
+    belief_hidden: tuple[int, ...] = (256, 256)  # the rollout model's layers
     belief_weight: float = 1.0
+    belief_scale_rows: int = 20_000  # rows drawn to set the rollout model's scales each round
     eval_every: int = 10_000
     eval_episodes: int = 10
     checkpoint_every: int = 20_000
@@ -76,10 +81,12 @@ class VDPOAgent:
 
     def __init__(self, config: VDPOConfig, teacher: ActorPolicy, spec: PolicySpec, obs_dim: int) -> None:
         self.config, self.teacher, self.spec, self.obs_dim = config, teacher.actor, spec, obs_dim
-        low, high = torch.tensor(spec.action_low), torch.tensor(spec.action_high)
-        self.actor = SquashedGaussianActor(spec.obs_dim, spec.act_dim, config.hidden, low, high)
-        self.belief_head = nn.Linear(config.hidden[-1], max(config.delay, 1) * obs_dim)
-        params = [*self.actor.parameters(), *self.belief_head.parameters()]
+        self.actor = ActorPolicy.build(spec).actor.train()
+        # the head belief is a training aid only; the rollout belief is part of the exported actor
+        self.belief_head = (
+            nn.Linear(config.hidden[-1], max(config.delay, 1) * obs_dim) if config.belief == "head" else None
+        )
+        params = [*self.actor.parameters(), *(self.belief_head.parameters() if self.belief_head else ())]
         self.opt = torch.optim.Adam(params, lr=config.lr, fused=True)
         self.size = 0  # every step is kept: the budget is small enough
         self.x = np.zeros((config.steps, spec.obs_dim), dtype=np.float32)
@@ -106,19 +113,37 @@ class VDPOAgent:
         cfg = self.config
         if step % cfg.update_every:
             return None
+        if self.belief_head is None:
+            self._set_belief_scale(rng)
         for _ in range(cfg.updates):
             idx = rng.integers(0, self.size, size=cfg.batch_size)
             x, target = torch.from_numpy(self.x[idx]), torch.from_numpy(self.targets[idx])
             true_state = target[:, -self.obs_dim :]  # s_t
             with torch.no_grad():
                 mean_t, log_std_t = self.teacher.distribution_params(true_state)
-            features = self.actor.features(x)
+            if self.belief_head is None:
+                with torch.no_grad():
+                    predicted = self.actor.belief.rollout(x)[:, -1]  # s_t as the policy will see it
+                features = self.actor.features_given(x, predicted)
+                belief = self.actor.belief.loss(x, target[:, : self.obs_dim])  # s_{t-D+1}
+            else:
+                features = self.actor.features(x)
+                belief = ((self.belief_head(features) - target) ** 2).mean()
             mean, log_std = self.actor.head(features)
             kl = gaussian_kl(mean, log_std, mean_t, log_std_t).mean()
-            belief = ((self.belief_head(features) - target) ** 2).mean()
             loss = kl + cfg.belief_weight * belief
             gradient_step(self.opt, loss)
         return {"kl": kl.item(), "belief_mse": belief.item()}
+
+    def _set_belief_scale(self, rng: np.random.Generator) -> None:
+        """The rollout model's scales from a sample of the data so far (it grows as the policy improves)."""
+        idx = rng.integers(0, self.size, size=min(self.size, self.config.belief_scale_rows))
+        windows = torch.from_numpy(self.targets[idx]).view(len(idx), -1, self.obs_dim)  # s_{t-D+1..t}
+        starts = torch.from_numpy(self.x[idx, : self.obs_dim])[:, None]  # s_{t-D}
+        path = torch.cat([starts, windows], 1)
+        self.actor.belief.set_scale(
+            windows.reshape(-1, self.obs_dim), (path[:, 1:] - path[:, :-1]).reshape(-1, self.obs_dim)
+        )
 
     def policy(self) -> ActorPolicy:
         return ActorPolicy(self.spec, copy.deepcopy(self.actor))
@@ -126,7 +151,7 @@ class VDPOAgent:
     def state_dict(self) -> dict[str, object]:
         return {
             "actor": self.actor.state_dict(),
-            "belief_head": self.belief_head.state_dict(),
+            **({"belief_head": self.belief_head.state_dict()} if self.belief_head else {}),
             "optim": self.opt.state_dict(),
             "x": torch.from_numpy(self.x[: self.size].copy()),
             "targets": torch.from_numpy(self.targets[: self.size].copy()),
@@ -134,7 +159,8 @@ class VDPOAgent:
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.actor.load_state_dict(state["actor"])
-        self.belief_head.load_state_dict(state["belief_head"])
+        if self.belief_head is not None:
+            self.belief_head.load_state_dict(state["belief_head"])
         self.opt.load_state_dict(state["optim"])
         self.size = len(state["x"])
         self.x[: self.size], self.targets[: self.size] = state["x"].numpy(), state["targets"].numpy()
@@ -143,6 +169,10 @@ class VDPOAgent:
 def vdpo_loop(config: VDPOConfig) -> LoopConfig:
     """The distillation's loop in the delayed environment (`IdrlError` on a bad budget or period)."""
     check_delay(config.delay)
+    if config.belief not in ("head", "rollout"):
+        raise IdrlError(f"unknown belief {config.belief!r}; choose head or rollout")
+    if config.belief == "rollout" and config.delay < 1:
+        raise IdrlError("the rollout belief needs a delay of at least 1")
     return LoopConfig(
         env_id=config.env_id, delay=config.delay, observation="augmented", pre_actions="zeros", steps=config.steps,
         seed=config.seed, eval_every=config.eval_every, eval_episodes=config.eval_episodes,
@@ -164,9 +194,11 @@ def train_vdpo(config: VDPOConfig, run_dir: Path, resume: bool = False, progress
     space = augmented_space(observation_space, action_space, config.delay)
     obs_dim, low, high = observation_space.shape[0], action_space.low, action_space.high
     act_dim = action_space.shape[0]
+    rollout = config.belief == "rollout"
     spec = actor_spec(
-        "vdpo", config.env_id, config.delay, "augmented", space.shape[0], act_dim, config.hidden, low, high
-    )
+        "vdpo", config.env_id, config.delay, "augmented", space.shape[0], act_dim, config.hidden, low, high,
+        belief="rollout" if rollout else None, belief_hidden=config.belief_hidden if rollout else (),
+    )  # fmt: skip
     agent = VDPOAgent(config, teacher, spec, obs_dim)
     return run_loop(agent, loop, run_dir, resume, progress, desc=f"vdpo {config.env_id} D={config.delay}")
 

@@ -169,7 +169,8 @@ def ship(run_dir: Path, teacher_dir: Path, zoo: Path | None = None, which: str =
         "env_id": spec.env_id,
         "delay": spec.delay,
         "pre_actions": spec.pre_actions,
-        "algorithm": "vdpo (MLP belief, distilled from a SAC teacher; see docs/experts.md)",
+        "algorithm": f"vdpo ({run_config.get('belief', 'head')} belief, distilled from a SAC teacher; "
+        "see idrl/experts/vdpo.py)",
         "evaluation": evaluate_policy(policy),
         "teacher_evaluation": evaluate_policy(teacher),
         "policy_sha256": policy.checkpoint_hash,
