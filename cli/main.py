@@ -325,19 +325,37 @@ def expert_ship_teacher(run_dir: str) -> None:
     )
 
 
+_filed_option = click.option(
+    "--filed", type=click.Path(file_okay=False), default="results/experts", show_default=True,
+    help="Where finished expert runs are filed (in the repository).",
+)  # fmt: skip
+
+
+@expert.command("file")
+@click.argument("run_dir", type=click.Path(exists=True, file_okay=False))
+@_filed_option
+def expert_file(run_dir: str, filed: str) -> None:
+    """Keep a finished teacher or VDPO run's config, result and curve in the repository (FILED), so
+    that docs/experts.md can list it after the machine that trained it is gone."""
+    from idrl.experts.zoo import file_run
+
+    click.echo(f"filed {run_dir} -> {file_run(Path(run_dir), Path(filed))}")
+
+
 @expert.command("report")
 @click.option("--out", type=click.Path(dir_okay=False), default="docs/experts.md", show_default=True)
 @click.option(
     "--runs", type=click.Path(file_okay=False), default="runs/experts", show_default=True,
-    help="Where to look for VDPO runs that were not shipped.",
+    help="Where to look for runs under way.",
 )  # fmt: skip
-def expert_report(out: str, runs: str) -> None:
-    """Write the table of shipped experts beside the paper's (from the cards), and the VDPO runs
-    that were not shipped (from their result files)."""
+@_filed_option
+def expert_report(out: str, runs: str, filed: str) -> None:
+    """Write the table of shipped experts beside the paper's (from the cards), the shipped teachers,
+    the filed VDPO runs that were not shipped, and the runs under way."""
     from idrl.experts.zoo import report
     from idrl.fileutil import write_text_atomic
 
-    write_text_atomic(Path(out), report(runs=Path(runs)))
+    write_text_atomic(Path(out), report(runs=Path(runs), filed=Path(filed)))
     click.echo(f"wrote {out}")
 
 

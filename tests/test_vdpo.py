@@ -123,18 +123,24 @@ def test_ship_then_collect_with_the_expert(
     assert path.name == "pendulum-v1-d2-expert-v0"
     assert data.meta.policy.name == "vdpo" and data.meta.policy_card["delay"] == 2
     assert data.meta.policy.checkpoint_hash == card["policy_sha256"]
-    runs = tmp_path / "runs"
+    runs, filed = tmp_path / "runs", tmp_path / "filed"
     for delay, best in ((2, 1.0), (3, -812.5)):  # D=2 is shipped, D=3 is not
-        (runs / "pendulum-v1" / f"vdpo-d{delay}-s0").mkdir(parents=True)
+        run = runs / "pendulum-v1" / f"vdpo-rollout-d{delay}-s0"
+        run.mkdir(parents=True)
         result = {"env_id": "Pendulum-v1", "delay": delay, "steps": 400, "seed": 0,
                   "best_validation_return": best, "final_validation_return": best - 1}  # fmt: skip
-        (runs / "pendulum-v1" / f"vdpo-d{delay}-s0" / "result.json").write_text(json.dumps(result))
-    text = zoo.report(runs=runs)
+        (run / "result.json").write_text(json.dumps(result))
+        (run / "config.json").write_text(json.dumps({"belief": "rollout"}))
+        assert zoo.file_run(run, filed) == filed / "pendulum-v1" / run.name
+    text = zoo.report(runs=runs, filed=filed)
     assert f"| Pendulum-v1 | 2 | {card['evaluation']['return_mean']:.2f} +- " in text
     assert (
-        "## Trained, not shipped" in text and "| Pendulum-v1 | 3 | 400 | 0 | -812.50 | -813.50 | - |" in text
+        "## Trained, not shipped" in text
+        and "| Pendulum-v1 | 3 | rollout | 400 | 0 | -812.50 | -813.50 | - |" in text
     )
-    assert "| Pendulum-v1 | 2 | 400 |" not in text
+    assert "| Pendulum-v1 | 2 | rollout |" not in text
+    with pytest.raises(IdrlError, match="no finished run"):
+        zoo.file_run(tmp_path / "run" / "policy", filed)
 
 
 def test_a_shipped_teacher_is_restored_instead_of_trained(
@@ -158,7 +164,7 @@ def test_a_shipped_teacher_is_restored_instead_of_trained(
     assert json.loads((run_dir / "config.json").read_text())["teacher"] == str(restored / "best")
     assert result["steps"] == 400
     assert not zoo.restore_teacher("Pendulum-v1", 0, restored)  # an existing run is left alone
-    text = zoo.report(zoo=tmp_path / "no-zoo", runs=tmp_path / "no-runs")
+    text = zoo.report(zoo=tmp_path / "no-zoo", runs=tmp_path / "no-runs", filed=tmp_path / "no-filed")
     assert "## Shipped teachers" in text and "| Pendulum-v1 | 0 | " in text
     with pytest.raises(IdrlError, match="not a delay-free teacher run"):
         zoo.ship_teacher(run_dir)

@@ -208,7 +208,7 @@ def train_expert(
 ) -> tuple[Path, dict]:
     """`idrl expert train`: the task's teacher in root/<task>/teacher-s<seed> (restored from the
     shipped teachers, or trained, or resumed from its checkpoint, unless finished), then the VDPO
-    expert in root/<task>/vdpo-d<D>-s<seed> distilled from its best policy (`vdpo.teacher` is set
+    expert in root/<task>/vdpo[-<belief>]-d<D>-s<seed> distilled from its best policy (`vdpo.teacher` is set
     here). Both configs are checked before either trains, so a bad VDPO option fails at once, not
     after hours of teacher training."""
     task_dir = Path(root) / teacher.env_id.lower()
@@ -225,5 +225,6 @@ def train_expert(
         train_teacher(
             teacher, teacher_dir, resume=(teacher_dir / "checkpoint.pt").exists(), progress=progress
         )
-    run_dir = task_dir / f"vdpo-d{vdpo.delay}-s{vdpo.seed}"
+    name = "vdpo" if vdpo.belief == "head" else f"vdpo-{vdpo.belief}"  # the default keeps its old name
+    run_dir = task_dir / f"{name}-d{vdpo.delay}-s{vdpo.seed}"
     return run_dir, train_vdpo(vdpo, run_dir, resume=resume, progress=progress)

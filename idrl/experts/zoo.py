@@ -28,6 +28,8 @@ from idrl.train.logger import last_step, latest
 
 ZOO = Path(__file__).parent / "zoo"
 TEACHERS = Path(__file__).parent / "teachers"
+FILED = Path("results/experts")  # finished runs' config, result and curve, kept in the repository
+FILED_FILES = ("config.json", "result.json", "metrics.jsonl")
 CARD_FILE = "card.json"
 REPORT_SEED = 2  # the evaluator's seed set for reported figures (validation uses 1)
 REPORT_EPISODES = 20
@@ -195,13 +197,31 @@ def ship(run_dir: Path, teacher_dir: Path, zoo: Path | None = None, which: str =
     return ZooEntry(spec.env_id, spec.delay, target, card)
 
 
-def unshipped_runs(runs: Path, zoo: Path | None = None) -> list[dict[str, Any]]:
-    """The result.json of every finished VDPO run under `runs` (``<task>/vdpo-*/``) whose (task,
-    delay) has no shipped expert: the attempts that did not reach the zoo."""
+def file_run(run_dir: Path, filed: Path = FILED) -> Path:
+    """Copy a finished teacher or VDPO run's config, result and curve to `filed`/<task>/<run>/, so
+    that its figures outlive the machine it trained on (run folders, checkpoints included, do not)."""
+    run_dir = Path(run_dir)
+    _check_finished(run_dir)
+    target = Path(filed) / run_dir.parent.name / run_dir.name
+    with atomic_dir(target, replace=True) as tmp:
+        for name in FILED_FILES:
+            if (run_dir / name).exists():
+                shutil.copy2(run_dir / name, tmp / name)
+    return target
+
+
+def unshipped_runs(filed: Path, zoo: Path | None = None) -> list[dict[str, Any]]:
+    """The result.json of every filed VDPO run (``<task>/vdpo-*/`` under `filed`) whose (task,
+    delay) has no shipped expert: the attempts that did not reach the zoo, with their belief."""
     shipped = {(e.env_id, e.delay) for e in list_experts(zoo)}
     results = []
-    for path in sorted(runs.glob("*/vdpo-*/result.json")):
-        result = {**json.loads(path.read_text()), "folder": str(path.parent)}
+    for path in sorted(Path(filed).glob("*/vdpo-*/result.json")):
+        config = json.loads((path.parent / "config.json").read_text())
+        result = {
+            **json.loads(path.read_text()),
+            "folder": str(path.parent),
+            "belief": config.get("belief", "head"),
+        }
         if (result["env_id"], int(result["delay"])) not in shipped:
             results.append(result)
     return results
@@ -213,7 +233,7 @@ def runs_under_way(runs: Path) -> list[dict[str, Any]]:
     from idrl.envs import TASKS
 
     found = []
-    for path in sorted([*runs.glob("*/teacher-s*/config.json"), *runs.glob("*/vdpo-d*-s*/config.json")]):
+    for path in sorted([*runs.glob("*/teacher-s*/config.json"), *runs.glob("*/vdpo-*-s*/config.json")]):
         folder, config = path.parent, json.loads(path.read_text())
         if (folder / "result.json").exists():
             continue
@@ -221,7 +241,8 @@ def runs_under_way(runs: Path) -> list[dict[str, Any]]:
         budget = config["steps"] or (TASKS[env_id].train_steps if env_id in TASKS else 1_000_000)
         options = f"--env {env_id} --seed {config['seed']} --eval-every {config['eval_every']}"
         resume = (
-            f"idrl expert train {options} --delay {config['delay']} --steps {budget} --root {runs} --resume"
+            f"idrl expert train {options} --delay {config['delay']} --belief {config.get('belief', 'head')} "
+            f"--steps {budget} --root {runs} --resume"
             if vdpo
             else f"idrl expert teacher {options} --steps {budget} --out {folder} --resume"
         )
@@ -232,10 +253,15 @@ def runs_under_way(runs: Path) -> list[dict[str, Any]]:
     return found
 
 
-def report(zoo: Path | None = None, runs: Path = Path("runs/experts"), teachers: Path | None = None) -> str:
-    """docs/experts.md: every shipped expert beside the paper's, rendered from the cards alone, then
-    the VDPO runs under `runs` that were not shipped, from their result files, and the runs there
-    still under way."""
+def report(
+    zoo: Path | None = None,
+    runs: Path = Path("runs/experts"),
+    teachers: Path | None = None,
+    filed: Path = FILED,
+) -> str:
+    """docs/experts.md: every shipped expert beside the paper's, rendered from the cards alone, the
+    shipped teachers, the filed VDPO runs (under `filed`) that were not shipped, from their result
+    files, and the runs under `runs` (this machine's) still under way."""
     from idrl.experts.paper import EXPERT_RETURNS
 
     lines = [
@@ -285,21 +311,22 @@ def report(zoo: Path | None = None, runs: Path = Path("runs/experts"), teachers:
                 f"{'-' if wall is None else f'{wall:.0f}'} | `{(result.get('git_commit') or '-')[:10]}` |"
             )
         lines.append("")
-    unshipped = unshipped_runs(runs, zoo)
+    unshipped = unshipped_runs(filed, zoo)
     if unshipped:
         lines += [
             "## Trained, not shipped",
             "",
-            f"Finished VDPO runs under `{runs}` for a (task, delay) without a shipped expert, read from their",
-            "`result.json` (returns on the validation seeds; each run's `config.json` holds its settings).",
+            f"Finished VDPO runs filed under `{filed}` (`idrl expert file RUN`) for a (task, delay) without a",
+            "shipped expert, read from their `result.json` (returns on the validation seeds; each run's",
+            "`config.json` holds its settings, `metrics.jsonl` its curve).",
             "",
-            "| task | delay | steps | seed | best validation return | final validation return | paper VDPO expert | run |",
-            "|---|---:|---:|---:|---:|---:|---:|---|",
+            "| task | delay | belief | steps | seed | best validation return | final validation return | paper VDPO expert | run |",
+            "|---|---:|---|---:|---:|---:|---:|---:|---|",
         ]
         for r in unshipped:
             paper = EXPERT_RETURNS.get((r["env_id"], int(r["delay"])))
             lines.append(
-                f"| {r['env_id']} | {r['delay']} | {r['steps']} | {r['seed']} | {r['best_validation_return']:.2f} | "
+                f"| {r['env_id']} | {r['delay']} | {r['belief']} | {r['steps']} | {r['seed']} | {r['best_validation_return']:.2f} | "
                 f"{r['final_validation_return']:.2f} | {'-' if paper is None else f'{paper:.2f}'} | `{r['folder']}` |"
             )
         lines.append("")
