@@ -47,13 +47,18 @@ def zoo_key(env_id: str, delay: int) -> str:
     return f"{env_id.lower()}-d{delay}"
 
 
+def _shelf(folder: Path) -> list[ZooEntry]:
+    """The entries of a folder of shipped policies, one subfolder with a card each (teachers: delay 0)."""
+    entries = []
+    for card_file in sorted(folder.glob(f"*/{CARD_FILE}")):
+        card = json.loads(card_file.read_text())
+        entries.append(ZooEntry(card["env_id"], int(card.get("delay", 0)), card_file.parent, card))
+    return entries
+
+
 def list_experts(zoo: Path | None = None) -> list[ZooEntry]:
     """Every shipped expert, sorted by task and delay."""
-    entries = []
-    for card_file in sorted((zoo or ZOO).glob(f"*/{CARD_FILE}")):
-        card = json.loads(card_file.read_text())
-        entries.append(ZooEntry(card["env_id"], int(card["delay"]), card_file.parent, card))
-    return sorted(entries, key=lambda e: (e.env_id, e.delay))
+    return sorted(_shelf(zoo or ZOO), key=lambda e: (e.env_id, e.delay))
 
 
 def find_expert(env_id: str, delay: int, zoo: Path | None = None) -> ZooEntry:
@@ -95,11 +100,7 @@ def teacher_key(env_id: str, seed: int) -> str:
 
 def list_teachers(teachers: Path | None = None) -> list[ZooEntry]:
     """Every shipped teacher (delay 0), sorted by task and seed."""
-    entries = []
-    for card_file in sorted((teachers or TEACHERS).glob(f"*/{CARD_FILE}")):
-        card = json.loads(card_file.read_text())
-        entries.append(ZooEntry(card["env_id"], 0, card_file.parent, card))
-    return sorted(entries, key=lambda e: (e.env_id, e.card["seed"]))
+    return sorted(_shelf(teachers or TEACHERS), key=lambda e: (e.env_id, e.card["seed"]))
 
 
 def ship_teacher(teacher_dir: Path, teachers: Path | None = None) -> ZooEntry:
