@@ -296,13 +296,16 @@ expert.add_command(eval_policy, "eval")
 def expert_ship(run_dir: str, teacher_dir: str) -> None:
     """Evaluate a finished VDPO run on the report seeds and add it, with its card, to the zoo."""
     from idrl.data.manifest import add_standard
-    from idrl.experts.zoo import ship
+    from idrl.experts.zoo import TEACHERS, ship, teacher_key
 
     entry = ship(Path(run_dir), Path(teacher_dir))
     ev = entry.card["evaluation"]
     click.echo(
         f"shipped {entry.env_id} D={entry.delay}: {ev['return_mean']:.2f} +- {ev['return_std']:.2f} -> {entry.path}"
     )
+    seed = entry.card["teacher"]["config"].get("seed", 0)
+    if not (TEACHERS / teacher_key(entry.env_id, seed) / "card.json").exists():
+        click.echo(f"its teacher is not shipped yet: `idrl expert ship-teacher {teacher_dir}` keeps it")
     standard, added = add_standard(entry.env_id, entry.delay)
     if added:
         click.echo(
