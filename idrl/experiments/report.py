@@ -402,7 +402,8 @@ def _under_way_lines(results: Results, figures: list[Path], base: Path) -> list[
              "Snapshots of runs not finished yet (`idrl results snapshot RUN_DIR`), apart from the results",
              "above: their returns are on the validation seeds during training, not the report seeds, and a",
              "run becomes a result only when `idrl results add` files it finished. Each folder holds the",
-             "run's config and metrics so far; the run resumes from its checkpoint with `--resume`.", "",
+             "run's config and metrics so far; the run resumes from its checkpoint with `--resume` on the",
+             "machine that holds it (checkpoints are not in the repository; elsewhere it starts again).", "",
              "| algorithm | task | delay | demos | seed | steps done / budget | latest validation return | "
              "best validation return | expert | paper | snapshot |",
              "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"]  # fmt: skip
