@@ -374,6 +374,8 @@ def test_a_run_under_way_is_shown_apart_until_it_is_filed(pendulum_dataset: str,
     assert not folder.exists() and "## Runs under way" not in render(read_results(tmp_path / "results"))
     assert not (tmp_path / "results" / "progress" / "idrl").exists()  # no empty folders left
     assert progress_curves(read_results(tmp_path / "results"), tmp_path / "figures") == []
+    assert not list((tmp_path / "figures").glob("progress-*"))  # its figure went with the snapshot
+    assert progress_curves(read_results(tmp_path / "results"), tmp_path / "figures") == []
     assert not figures[0].exists()  # the figure of a run filed since is gone
 
 

@@ -364,11 +364,8 @@ def progress_curves(results: Results, figures_dir: Path) -> list[Path]:
         fig.savefig(path, dpi=110)
         plt.close(fig)
         paths.append(path)
-    for (algo, env_id, delay, n_traj), runs in results.groups.items():  # filed since: stale
-        for run in runs:
-            (Path(figures_dir) / _progress_figure(algo, env_id, delay, n_traj, run["result"]["seed"])).unlink(
-                missing_ok=True
-            )
+    for stale in set(Path(figures_dir).glob(_progress_figure("*", "*", "*", "*", "*"))) - set(paths):
+        stale.unlink()  # a run filed since, or a snapshot dropped
     return paths
 
 
