@@ -42,6 +42,11 @@ class ZooEntry:
     path: Path
     card: dict[str, Any]
 
+    @staticmethod
+    def of(card: dict[str, Any], path: Path) -> ZooEntry:
+        """The entry of a card (a teacher's has no delay: 0)."""
+        return ZooEntry(card["env_id"], int(card.get("delay", 0)), path, card)
+
 
 def zoo_key(env_id: str, delay: int) -> str:
     return f"{env_id.lower()}-d{delay}"
@@ -52,7 +57,7 @@ def _shelf(folder: Path) -> list[ZooEntry]:
     entries = []
     for card_file in sorted(folder.glob(f"*/{CARD_FILE}")):
         card = json.loads(card_file.read_text())
-        entries.append(ZooEntry(card["env_id"], int(card.get("delay", 0)), card_file.parent, card))
+        entries.append(ZooEntry.of(card, card_file.parent))
     return entries
 
 
@@ -94,6 +99,16 @@ def _check_finished(*folders: Path) -> None:
             raise IdrlError(f"{folder} holds no finished run (no result.json): finish it with --resume first")
 
 
+def _place(policy_dir: Path, card: dict[str, Any], target: Path) -> ZooEntry:
+    """Put a policy folder's files and its card at `target` (an expert's or a teacher's), replacing
+    what was there only once all are written."""
+    with atomic_dir(target, replace=True) as tmp:
+        for name in (SPEC_FILE, WEIGHTS_FILE):
+            shutil.copy2(policy_dir / name, tmp / name)
+        (tmp / CARD_FILE).write_text(json.dumps(card, indent=2) + "\n")
+    return ZooEntry.of(card, target)
+
+
 def teacher_key(env_id: str, seed: int) -> str:
     return f"{env_id.lower()}-s{seed}"
 
@@ -133,11 +148,7 @@ def ship_teacher(teacher_dir: Path, teachers: Path | None = None) -> ZooEntry:
         "software": software_versions(),  # the evaluation's: MuJoCo releases move returns a little
     }
     target = (teachers or TEACHERS) / teacher_key(policy.spec.env_id, config["seed"])
-    with atomic_dir(target, replace=True) as tmp:
-        for name in (SPEC_FILE, WEIGHTS_FILE):
-            shutil.copy2(teacher_dir / "best" / name, tmp / name)
-        (tmp / CARD_FILE).write_text(json.dumps(card, indent=2) + "\n")
-    return ZooEntry(policy.spec.env_id, 0, target, card)
+    return _place(teacher_dir / "best", card, target)
 
 
 def restore_teacher(env_id: str, seed: int, run_dir: Path, teachers: Path | None = None) -> bool:
@@ -191,11 +202,7 @@ def ship(run_dir: Path, teacher_dir: Path, zoo: Path | None = None, which: str =
         "software": software_versions(),  # the evaluation's: MuJoCo releases move returns a little
     }
     target = (zoo or ZOO) / zoo_key(spec.env_id, spec.delay)
-    with atomic_dir(target, replace=True) as tmp:
-        for name in (SPEC_FILE, WEIGHTS_FILE):
-            shutil.copy2(run_dir / which / name, tmp / name)
-        (tmp / CARD_FILE).write_text(json.dumps(card, indent=2) + "\n")
-    return ZooEntry(spec.env_id, spec.delay, target, card)
+    return _place(run_dir / which, card, target)
 
 
 def file_run(run_dir: Path, filed: Path = FILED) -> Path:
