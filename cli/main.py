@@ -260,17 +260,22 @@ def expert_teacher(env_id: str, out: str | None, resume: bool, quiet: bool, **op
 )  # fmt: skip
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--eval-every", type=int, default=10_000, show_default=True)
+@click.option(
+    "--stop-at", default=None, metavar="RETURN|paper",
+    help="Finish at the first validation return this high ('paper': the paper's expert for the task and delay).",
+)  # fmt: skip
 @threads_option
 @click.option("--root", type=click.Path(file_okay=False), default="runs/experts", show_default=True)
 @click.option("--resume", is_flag=True, help="Continue stopped runs from their checkpoints.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def expert_train(
     env_id: str, delay: int, steps: int, belief: str, teacher_steps: int | None, seed: int, eval_every: int,
-    threads: int, root: str, resume: bool, quiet: bool,
+    stop_at: str | None, threads: int, root: str, resume: bool, quiet: bool,
 ) -> None:  # fmt: skip
     """Train the task's teacher (once, shared by all delays) and the VDPO expert for DELAY."""
     from idrl.delay import check_delay
     from idrl.envs import check_env_id
+    from idrl.experts.paper import stop_at_target
     from idrl.experts.teacher import TeacherConfig
     from idrl.experts.vdpo import VDPOConfig, train_expert
 
@@ -280,10 +285,12 @@ def expert_train(
         env_id=env_id, steps=teacher_steps, seed=seed, eval_every=eval_every, threads=threads
     )
     config = VDPOConfig(env_id=env_id, delay=delay, teacher="", steps=steps, seed=seed, eval_every=eval_every,
-                        threads=threads, belief=belief)  # fmt: skip
+                        threads=threads, belief=belief, stop_at=stop_at_target(stop_at, env_id, delay))  # fmt: skip
     run_dir, result = train_expert(teacher, config, Path(root), resume=resume, progress=not quiet)
+    reached = f" (reached --stop-at {result['stop_at']:.2f})" if result.get("reached_stop_at") else ""
     click.echo(
-        f"vdpo {env_id} D={delay}: validation return {result['final_validation_return']:.1f} -> {run_dir}"
+        f"vdpo {env_id} D={delay}: validation return {result['final_validation_return']:.1f} at step "
+        f"{result['steps']}{reached} -> {run_dir}"
     )
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import gymnasium as gym
@@ -17,6 +18,7 @@ from idrl.delay import ObservationDelay
 from idrl.errors import IdrlError
 from idrl.experts import vdpo as vdpo_module
 from idrl.experts import zoo
+from idrl.experts.paper import stop_at_target
 from idrl.experts.teacher import TeacherConfig, actor_spec
 from idrl.experts.vdpo import VDPOConfig, gaussian_kl, train_expert, train_vdpo
 from idrl.nets import BeliefActor
@@ -100,6 +102,25 @@ def test_resume_repeats_the_run_exactly(teacher: Path, tmp_path: Path, belief: s
     assert_same_policy(tmp_path / "straight" / "policy", tmp_path / "resumed" / "policy")
 
 
+def test_a_target_ends_the_run_at_the_first_evaluation_that_reaches_it(teacher: Path, tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    cfg = replace(tiny(teacher, 1200), stop_at=-1e9)  # every Pendulum return reaches it
+    result = train_vdpo(cfg, run, progress=False)
+    assert result["steps"] == 400 and result["reached_stop_at"] and len(metric(run, "eval/return")) == 1
+    with pytest.raises(IdrlError, match="only --steps and --stop-at may change"):
+        train_vdpo(replace(cfg, lr=1e-3), run, resume=True, progress=False)
+    # resumed with a target no return reaches, it spends its budget, as a run without one does
+    result = train_vdpo(replace(cfg, stop_at=1.0), run, resume=True, progress=False)
+    assert result["steps"] == 1200 and not result["reached_stop_at"]
+    train_vdpo(tiny(teacher, 1200), tmp_path / "straight", progress=False)
+    assert_same_policy(tmp_path / "straight" / "policy", run / "policy")
+    assert "stop_at" not in json.loads((tmp_path / "straight" / "result.json").read_text())
+    config = json.loads((run / "config.json").read_text())
+    assert zoo.train_command(config) == (
+        "idrl expert train --env Pendulum-v1 --delay 2 --steps 1200 --seed 0 --eval-every 400 --stop-at 1.0"
+    )
+
+
 def test_refuses_a_teacher_for_another_task(teacher: Path, tmp_path: Path) -> None:
     cfg = VDPOConfig(env_id="InvertedPendulum-v4", delay=2, teacher=str(teacher), steps=100)
     with pytest.raises(IdrlError, match="not a delay-free teacher for InvertedPendulum-v4"):
@@ -168,3 +189,12 @@ def test_a_shipped_teacher_is_restored_instead_of_trained(
     assert "## Shipped teachers" in text and "| Pendulum-v1 | 0 | " in text
     with pytest.raises(IdrlError, match="not a delay-free teacher run"):
         zoo.ship_teacher(run_dir)
+
+
+def test_stop_at_reads_a_return_or_the_papers_expert() -> None:
+    assert stop_at_target("paper", "HalfCheetah-v4", 5) == 5451.92
+    assert stop_at_target("12.5", "Hopper-v4", 7) == 12.5 and stop_at_target(None, "Hopper-v4", 5) is None
+    with pytest.raises(IdrlError, match="no expert for InvertedPendulum-v4 at delay 25"):
+        stop_at_target("paper", "InvertedPendulum-v4", 25)
+    with pytest.raises(IdrlError, match="a return or 'paper'"):
+        stop_at_target("high", "Hopper-v4", 5)

@@ -6,6 +6,8 @@ and delay.
 
 from __future__ import annotations
 
+from idrl.errors import IdrlError
+
 # VDPO expert returns in the delayed environment (Table 1, 1,000 demonstrations).
 EXPERT_RETURNS: dict[tuple[str, int], float] = {
     ("InvertedPendulum-v4", 5): 974.29,
@@ -66,3 +68,17 @@ def paper_row(
         if (algo, env_id, delay, n) in PAPER_TABLE:
             return PAPER_TABLE[algo, env_id, delay, n], n
     return None
+
+
+def stop_at_target(value: str | None, env_id: str, delay: int) -> float | None:
+    """`--stop-at`'s return: a number, or ``paper`` for the paper's VDPO expert at (task, delay)."""
+    if value is None:
+        return None
+    if value == "paper":
+        if (env_id, delay) not in EXPERT_RETURNS:
+            raise IdrlError(f"the paper has no expert for {env_id} at delay {delay}; give --stop-at a return")
+        return EXPERT_RETURNS[env_id, delay]
+    try:
+        return float(value)
+    except ValueError:
+        raise IdrlError(f"--stop-at must be a return or 'paper', got {value!r}") from None

@@ -66,6 +66,7 @@ class VDPOConfig:
     eval_episodes: int = 10
     checkpoint_every: int = 20_000
     threads: int = 1
+    stop_at: float | None = None  # finish once the validation return reaches this (e.g. the paper's expert)
 
 
 def gaussian_kl(
@@ -176,7 +177,7 @@ def vdpo_loop(config: VDPOConfig) -> LoopConfig:
     return LoopConfig(
         env_id=config.env_id, delay=config.delay, observation="augmented", pre_actions="zeros", steps=config.steps,
         seed=config.seed, eval_every=config.eval_every, eval_episodes=config.eval_episodes,
-        checkpoint_every=config.checkpoint_every, log_every=config.update_every,
+        checkpoint_every=config.checkpoint_every, log_every=config.update_every, stop_at=config.stop_at,
     )  # fmt: skip
 
 

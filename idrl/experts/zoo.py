@@ -168,6 +168,20 @@ def restore_teacher(env_id: str, seed: int, run_dir: Path, teachers: Path | None
     return True
 
 
+def train_command(config: dict[str, Any]) -> str:
+    """The `idrl expert train` line that repeats a VDPO run from its saved config (what it departs
+    from the defaults in, beside task, delay, steps and seed)."""
+    parts = [f"idrl expert train --env {config['env_id']} --delay {config['delay']}",
+             f"--steps {config['steps']} --seed {config['seed']}"]  # fmt: skip
+    from idrl.experts.vdpo import VDPOConfig  # here: vdpo imports this module
+
+    for key in ("belief", "eval_every", "stop_at"):
+        default = getattr(VDPOConfig, key)
+        if config.get(key, default) != default:
+            parts.append(f"--{key.replace('_', '-')} {config[key]}")
+    return " ".join(parts)
+
+
 def ship(run_dir: Path, teacher_dir: Path, zoo: Path | None = None, which: str = "best") -> ZooEntry:
     """Evaluate a finished VDPO run's policy on the report seeds and copy it, with its card, into the zoo."""
     run_dir, teacher_dir = Path(run_dir), Path(teacher_dir)
@@ -194,7 +208,7 @@ def ship(run_dir: Path, teacher_dir: Path, zoo: Path | None = None, which: str =
         "vdpo": {"config": run_config, "result": run_result},
         "teacher": {"config": teacher_config, "result": teacher_result},
         "commands": [
-            f"idrl expert train --env {spec.env_id} --delay {spec.delay} --steps {run_config['steps']} --seed {run_config['seed']}",
+            train_command(run_config),
             f"idrl expert ship {run_dir} --teacher {teacher_dir}",
         ],
         "git_commit": git_commit(),

@@ -6,7 +6,9 @@ policy), ``best/`` (the best on validation seeds) and ``result.json``.
 
 Checkpoints are written between episodes only, after the next episode's reset seed is fixed, so a
 resumed run repeats the stopped one step for step (tested), and resuming a finished run with a
-larger step budget continues it as if it had never stopped. A first Ctrl-C or SIGTERM lets the
+larger step budget continues it as if it had never stopped. A run given a target (`stop_at`) finishes
+at the first evaluation whose validation return reaches it, so a budget is an upper bound, not a
+cost. A first Ctrl-C or SIGTERM lets the
 episode under way finish, checkpoints there and stops (KeyboardInterrupt); a second stops at once. Training episode i of seed s is reset
 with seed ``s * 1_000_000 + i``; validation episodes use the evaluator's own seeds, and reported
 figures (expert cards) come from yet another seed set, so nothing reported was selected on.
@@ -40,6 +42,7 @@ from idrl.train.logger import RunLogger
 
 TRAIN_SEED_STRIDE = 1_000_000
 VALIDATION_SEED = 1  # the periodic evaluation's seed set; reports use others
+RESUMABLE_CHANGES = ("steps", "stop_at")  # config fields a resumed run may change: when it stops
 
 
 @dataclass(frozen=True, slots=True)
@@ -97,6 +100,7 @@ class LoopConfig:
     eval_episodes: int
     checkpoint_every: int
     log_every: int = 1000
+    stop_at: float | None = None  # finish at the first validation return at least this high
 
     def __post_init__(self) -> None:
         for name in ("steps", "eval_every", "eval_episodes", "checkpoint_every", "log_every"):
@@ -158,7 +162,7 @@ def prepare_run_dir(run_dir: Path, config: Any, resume: bool, **extra: Any) -> N
     (`config` and `extra`).
 
     A run saved before a config field existed resumes as long as the field keeps its default value
-    (what the run had); only `steps` may differ otherwise.
+    (what the run had); only the stopping rules (`RESUMABLE_CHANGES`) may differ otherwise.
     """
     check_threads(getattr(config, "threads", 1))
     ckpt = run_dir / "checkpoint.pt"
@@ -171,9 +175,10 @@ def prepare_run_dir(run_dir: Path, config: Any, resume: bool, **extra: Any) -> N
         saved = _with_defaults(
             json.loads((run_dir / "config.json").read_text()), config_defaults(type(config))
         )
-        if {**saved, "steps": None} != {**config_json, "steps": None}:
+        free = dict.fromkeys(RESUMABLE_CHANGES)
+        if {**saved, **free} != {**config_json, **free}:
             raise IdrlError(
-                f"{run_dir} was started with another config; resume with the same options (only --steps may change)"
+                f"{run_dir} was started with another config; resume with the same options (only --steps and --stop-at may change)"
             )
     elif ckpt.exists() or (run_dir / "result.json").exists():
         raise IdrlError(
@@ -224,6 +229,7 @@ def _run(
     started = time.perf_counter()
     last_ckpt, ep_ret, ep_len, last_eval = step, 0.0, 0, float("nan")
     metrics: dict[str, float] | None = None
+    reached = False  # the validation return reached loop.stop_at
     rate_mark = [step, started]  # for the logged steps per second
     obs, info = env.reset(seed=loop.seed * TRAIN_SEED_STRIDE + episode)
     agent.begin_episode(obs, info)
@@ -256,6 +262,9 @@ def _run(
                 if on_eval:
                     logger.log(step, **on_eval(step, result.mean))
                 bar.set_postfix(eval=f"{last_eval:.1f}", ret=f"{ep_ret:.1f}", refresh=False)
+                if loop.stop_at is not None and result.mean >= loop.stop_at:
+                    reached = True
+                    break
             if terminated or truncated:
                 logger.log(step, **{"train/episode_return": ep_ret, "train/episode_length": ep_len})
                 episode += 1
@@ -290,6 +299,7 @@ def _run(
         "seed": loop.seed,
         "final_validation_return": last_eval,
         "best_validation_return": best,
+        **({"stop_at": loop.stop_at, "reached_stop_at": reached} if loop.stop_at is not None else {}),
         "wall_s": wall + time.perf_counter() - started,
         "torch_threads": torch.get_num_threads(),
         "git_commit": commit,
