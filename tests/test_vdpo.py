@@ -121,6 +121,18 @@ def test_a_target_ends_the_run_at_the_first_evaluation_that_reaches_it(teacher: 
     )
 
 
+def test_a_run_resumed_at_its_last_step_keeps_its_figures_and_one_short_of_it_is_refused(
+    teacher: Path, tmp_path: Path
+) -> None:
+    run = tmp_path / "run"
+    first = train_vdpo(tiny(teacher, 400), run, progress=False)
+    again = train_vdpo(tiny(teacher, 400), run, resume=True, progress=False)
+    assert again["steps"] == 400 and again["final_validation_return"] == first["final_validation_return"]
+    assert len(metric(run, "eval/return")) == 1  # nothing was evaluated twice
+    with pytest.raises(IdrlError, match="checkpoint is at step 400: resume with --steps 400 or more"):
+        train_vdpo(tiny(teacher, 200), run, resume=True, progress=False)
+
+
 def test_refuses_a_teacher_for_another_task(teacher: Path, tmp_path: Path) -> None:
     cfg = VDPOConfig(env_id="InvertedPendulum-v4", delay=2, teacher=str(teacher), steps=100)
     with pytest.raises(IdrlError, match="not a delay-free teacher for InvertedPendulum-v4"):

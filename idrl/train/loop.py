@@ -222,18 +222,36 @@ def _run(
     ckpt_path = run_dir / "checkpoint.pt"
     if resume:
         state = load_checkpoint(ckpt_path)
+        step, episode, best, wall = state["step"], state["episode"], state["best"], state["wall_s"]
+        if step > loop.steps:
+            raise IdrlError(f"{run_dir}'s checkpoint is at step {step}: resume with --steps {step} or more")
         agent.load_state_dict(state)
         restore_rng(rng, state["rng"])
-        step, episode, best, wall = state["step"], state["episode"], state["best"], state["wall_s"]
     logger = RunLogger(run_dir, resume_step=step if resume else None)
     started = time.perf_counter()
-    last_ckpt, ep_ret, ep_len, last_eval = step, 0.0, 0, float("nan")
+    last_ckpt, ep_ret, ep_len = step, 0.0, 0
+    eval_step, last_eval = state.get("last_eval", (-1, float("nan"))) if resume else (-1, float("nan"))
     metrics: dict[str, float] | None = None
     reached = False  # the validation return reached loop.stop_at
     rate_mark = [step, started]  # for the logged steps per second
     obs, info = env.reset(seed=loop.seed * TRAIN_SEED_STRIDE + episode)
     agent.begin_episode(obs, info)
     bar = tqdm(total=loop.steps, initial=step, unit="step", disable=not progress, desc=desc)
+
+    def validate() -> float:
+        """Evaluate the policy on the validation seeds, log it and keep it in best/ if it is the best."""
+        nonlocal best
+        policy = agent.policy()
+        result = evaluate(policy, loop.env_id, loop.delay, loop.eval_episodes, VALIDATION_SEED, pre_actions)
+        logger.log(step, **{"eval/return": result.mean, "eval/return_std": result.std})
+        if result.mean > best:
+            best = result.mean
+            save_policy(policy, run_dir / "best")
+        if on_eval:
+            logger.log(step, **on_eval(step, result.mean))
+        bar.set_postfix(eval=f"{result.mean:.1f}", ret=f"{ep_ret:.1f}", refresh=False)
+        return result.mean
+
     with interrupt.cooperative():
         while step < loop.steps:
             action = agent.act(obs, step, rng)
@@ -250,19 +268,8 @@ def _run(
                 )
                 metrics = None
             if step % loop.eval_every == 0 or step == loop.steps:
-                policy = agent.policy()
-                result = evaluate(
-                    policy, loop.env_id, loop.delay, loop.eval_episodes, VALIDATION_SEED, pre_actions
-                )
-                last_eval = result.mean
-                logger.log(step, **{"eval/return": result.mean, "eval/return_std": result.std})
-                if result.mean > best:
-                    best = result.mean
-                    save_policy(policy, run_dir / "best")
-                if on_eval:
-                    logger.log(step, **on_eval(step, result.mean))
-                bar.set_postfix(eval=f"{last_eval:.1f}", ret=f"{ep_ret:.1f}", refresh=False)
-                if loop.stop_at is not None and result.mean >= loop.stop_at:
+                eval_step, last_eval = step, validate()
+                if loop.stop_at is not None and last_eval >= loop.stop_at:
                     reached = True
                     break
             if terminated or truncated:
@@ -280,6 +287,7 @@ def _run(
                             "step": step,
                             "episode": episode,
                             "best": best,
+                            "last_eval": (eval_step, last_eval),
                             "wall_s": wall + time.perf_counter() - started,
                         },
                         ckpt_path,
@@ -288,6 +296,8 @@ def _run(
                 if stop:
                     bar.close()
                     raise KeyboardInterrupt
+    if eval_step != step:  # resumed at its last step from an interruption: the final figure is owed
+        last_eval = validate()
     bar.close()
     logger.close()
     env.close()
