@@ -23,6 +23,7 @@ from idrl.experts.teacher import TeacherConfig, actor_spec
 from idrl.experts.vdpo import VDPOConfig, gaussian_kl, train_expert, train_vdpo
 from idrl.nets import BeliefActor
 from idrl.policy import ActorPolicy, load_policy, save_policy
+from idrl.train import loop as loop_module
 
 
 @pytest.fixture
@@ -122,7 +123,7 @@ def test_a_target_ends_the_run_at_the_first_evaluation_that_reaches_it(teacher: 
 
 
 def test_a_run_resumed_at_its_last_step_keeps_its_figures_and_one_short_of_it_is_refused(
-    teacher: Path, tmp_path: Path
+    teacher: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     run = tmp_path / "run"
     first = train_vdpo(tiny(teacher, 400), run, progress=False)
@@ -131,6 +132,16 @@ def test_a_run_resumed_at_its_last_step_keeps_its_figures_and_one_short_of_it_is
     assert len(metric(run, "eval/return")) == 1  # nothing was evaluated twice
     with pytest.raises(IdrlError, match="checkpoint is at step 400: resume with --steps 400 or more"):
         train_vdpo(tiny(teacher, 200), run, resume=True, progress=False)
+    assert (run / "result.json").exists()  # a refused resume changes nothing
+
+    def crash(*args: object, **kwargs: object) -> None:
+        raise RuntimeError("crashed")
+
+    # resumed to go further, the run is unfinished until it ends: no stale result describes best/
+    monkeypatch.setattr(loop_module, "evaluate", crash)
+    with pytest.raises(RuntimeError, match="crashed"):
+        train_vdpo(tiny(teacher, 800), run, resume=True, progress=False)
+    assert not (run / "result.json").exists()
 
 
 def test_refuses_a_teacher_for_another_task(teacher: Path, tmp_path: Path) -> None:

@@ -261,12 +261,11 @@ def runs_under_way(runs: Path) -> list[dict[str, Any]]:
             continue
         env_id, vdpo = config["env_id"], "delay" in config
         budget = config["steps"] or (TASKS[env_id].train_steps if env_id in TASKS else 1_000_000)
-        options = f"--env {env_id} --seed {config['seed']} --eval-every {config['eval_every']}"
         resume = (
-            f"idrl expert train {options} --delay {config['delay']} --belief {config.get('belief', 'head')} "
-            f"--steps {budget} --root {runs} --resume"
+            f"{train_command({**config, 'steps': budget})} --root {runs} --resume"
             if vdpo
-            else f"idrl expert teacher {options} --steps {budget} --out {folder} --resume"
+            else f"idrl expert teacher --env {env_id} --seed {config['seed']} --eval-every {config['eval_every']} "
+            f"--steps {budget} --out {folder} --resume"
         )
         found.append({
             "env_id": env_id, "run": f"VDPO D={config['delay']}" if vdpo else "teacher", "step": last_step(folder) or 0,
@@ -294,8 +293,8 @@ def report(
         f"seeds ({REPORT_EPISODES} deterministic episodes in the delayed environment; validation used other seeds).",
         "The paper's column is cited from its Table 1 (`idrl/experts/paper.py`); '-' where the paper has none.",
         "",
-        "| task | delay | ours: return (mean +- std) | paper VDPO expert | teacher (delay-free) | VDPO steps | wall time (s) | commit |",
-        "|---|---:|---:|---:|---:|---:|---:|---|",
+        "| task | delay | ours: return (mean +- std) | paper VDPO expert | teacher (delay-free) | belief | VDPO steps | wall time (s) | commit |",
+        "|---|---:|---:|---:|---:|---|---:|---:|---|",
     ]
     for e in list_experts(zoo):
         ev, te = e.card["evaluation"], e.card["teacher_evaluation"]
@@ -304,12 +303,14 @@ def report(
         lines.append(
             f"| {e.env_id} | {e.delay} | {ev['return_mean']:.2f} +- {ev['return_std']:.2f} | "
             f"{'-' if paper is None else f'{paper:.2f}'} | {te['return_mean']:.2f} +- {te['return_std']:.2f} | "
-            f"{vdpo['steps']} | {vdpo['wall_s']:.0f} | `{(e.card['git_commit'] or '-')[:10]}` |"
+            f"{e.card['vdpo']['config'].get('belief', 'head')} | {vdpo['steps']} | {vdpo['wall_s']:.0f} | `{(e.card['git_commit'] or '-')[:10]}` |"
         )
     lines += [
         "",
         "Hardware, commands and full configs are in each card. How the experts are built and where they",
-        "depart from the reference VDPO code: see the docstring of `idrl/experts/vdpo.py`.",
+        "depart from the reference VDPO code: see the docstring of `idrl/experts/vdpo.py`. A run trained",
+        "with `--stop-at` ended at the first evaluation whose validation return reached its target (its",
+        "card's `vdpo.config.stop_at`): the return above, on other seeds, can fall short of it.",
         "",
     ]
     shelf = list_teachers(teachers)

@@ -227,6 +227,9 @@ def _run(
             raise IdrlError(f"{run_dir}'s checkpoint is at step {step}: resume with --steps {step} or more")
         agent.load_state_dict(state)
         restore_rng(rng, state["rng"])
+        # a finished run resumed to go further is unfinished again: its old result would describe
+        # another policy than best/ until the new one is written
+        (run_dir / "result.json").unlink(missing_ok=True)
     logger = RunLogger(run_dir, resume_step=step if resume else None)
     started = time.perf_counter()
     last_ckpt, ep_ret, ep_len = step, 0.0, 0
