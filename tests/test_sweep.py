@@ -23,6 +23,7 @@ from idrl.experiments.sweep import (
     cell_progress,
     cell_state,
     cells,
+    hours_left,
     sweep,
 )
 from idrl.fileutil import OWNER
@@ -171,7 +172,26 @@ def test_bad_specs_are_refused(capsys, tmp_path: Path) -> None:
         bad.write_text(f"tasks: [Pendulum-v1]\ndelays: [2]\nalgos: [{algo}]\n{settings}\n")
         refused(capsys, "sweep", str(bad), "--dry-run", match=match)  # before anything runs
     code = main(["sweep", str(write_spec(tmp_path)), "--dry-run"])
-    assert code == 0 and "# 4 cells (4 not started):" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert code == 0 and "# 4 cells (4 not started):" in out
+    assert "# left: not costed, nothing filed yet: bc Pendulum-v1, idrl Pendulum-v1" in out
+
+
+def test_the_cpu_hours_left_are_costed_from_the_filed_runs(tmp_path: Path) -> None:
+    spec = SweepSpec.load(write_spec(tmp_path))
+    done, going = [c for c in cells(spec) if c.algo == "idrl"]
+    others = Path(spec.results) / "runs" / "idrl" / "elsewhere"
+    for i, (task, wall) in enumerate([("Pendulum-v1", 3600), ("Pendulum-v1", 7200), ("Pendulum-v1", 10800),
+                                      ("Hopper-v4", 99999)]):  # fmt: skip
+        (others / f"n1-s{i}").mkdir(parents=True)
+        (others / f"n1-s{i}" / "result.json").write_text(json.dumps({"env_id": task, "wall_s": wall}))
+    _filed(spec, done).parent.mkdir(parents=True)
+    _filed(spec, done).write_text("{}")
+    folder = _run_dir(spec, going)  # half its budget done
+    folder.mkdir(parents=True)
+    (folder / "config.json").write_text(json.dumps({"steps": 120}))
+    (folder / "metrics.jsonl").write_text(json.dumps({"step": 60}) + "\n")
+    assert hours_left(spec, cells(spec)) == (1.0, ["bc Pendulum-v1"])  # median 2 h, half done
 
 
 def test_ctrl_c_stops_a_live_sweep_and_the_next_one_resumes(tmp_path: Path) -> None:

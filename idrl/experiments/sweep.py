@@ -421,6 +421,33 @@ def cell_state(spec: SweepSpec, cell: Cell) -> str:
     )
 
 
+def hours_left(spec: SweepSpec, grid: list[Cell]) -> tuple[float, list[str]]:
+    """CPU-hours the unfiled cells of `grid` still need, each costed at the median wall time of the
+    filed runs of its algorithm and task (any delay or demonstration count), less the share an
+    interrupted one has done; and the (algorithm, task) pairs with no filed run to cost them by."""
+    walls: dict[tuple[str, str], list[float]] = {}
+    total, unknown = 0.0, set()
+    for cell in grid:
+        if _filed(spec, cell).exists():
+            continue
+        algo_dir = _run_dir(spec, cell).relative_to(spec.runs).parts[0]
+        key = (algo_dir, cell.task)
+        if key not in walls:
+            results = (
+                json.loads(p.read_text())
+                for p in (Path(spec.results) / "runs" / algo_dir).glob("*/*/result.json")
+            )
+            walls[key] = sorted(
+                r["wall_s"] for r in results if r.get("env_id") == cell.task and "wall_s" in r
+            )
+        if not walls[key]:
+            unknown.add(f"{algo_dir} {cell.task}")
+            continue
+        median = walls[key][len(walls[key]) // 2]
+        total += median * (1 - cell_progress(_run_dir(spec, cell))) / 3600
+    return total, sorted(unknown)
+
+
 def describe(spec: SweepSpec) -> str:
     """The spec as the sweep reads it (for --dry-run), and its cells with where each stands."""
     plain = {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(spec).items()}
@@ -434,4 +461,11 @@ def describe(spec: SweepSpec) -> str:
         yaml.safe_dump(plain, sort_keys=False).rstrip(),
         f"# {len(grid)} cell{'' if len(grid) == 1 else 's'} ({summary}):",
     ]
+    hours, unknown = hours_left(spec, grid)
+    costed = [
+        f"about {hours:.1f} CPU-hours (each cell at the median wall time of the filed runs of its algorithm and task)"
+    ]
+    missing = [f"not costed, nothing filed yet: {', '.join(unknown)}"] if unknown else []
+    if hours or unknown:
+        lines.append("# left: " + "; ".join(costed * bool(hours) + missing))
     return "\n".join(lines + [f"#   {c.name} ({state})" for c, state in zip(grid, states, strict=True)])
