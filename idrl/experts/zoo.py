@@ -268,7 +268,7 @@ def runs_under_way(runs: Path) -> list[dict[str, Any]]:
             f"--steps {budget} --out {folder} --resume"
         )
         found.append({
-            "env_id": env_id, "run": f"VDPO D={config['delay']}" if vdpo else "teacher", "step": last_step(folder) or 0,
+            "env_id": env_id, "run": folder.name if vdpo else "teacher", "step": last_step(folder) or 0,
             "budget": budget, "validation": latest(folder, "eval/return"), "state": activity(folder), "resume": resume,
         })  # fmt: skip
     return found
