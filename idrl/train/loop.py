@@ -6,11 +6,11 @@ policy), ``best/`` (the best on validation seeds) and ``result.json``.
 
 Checkpoints are written between episodes only, after the next episode's reset seed is fixed, so a
 resumed run repeats the stopped one step for step (tested), and resuming a finished run with a
-larger step budget continues it as if it had never stopped. A run given a target (`stop_at`) finishes
-at the first evaluation whose validation return reaches it, so a budget is an upper bound, not a
-cost. A first Ctrl-C or SIGTERM lets the
-episode under way finish, checkpoints there and stops (KeyboardInterrupt); a second stops at once. Training episode i of seed s is reset
-with seed ``s * 1_000_000 + i``; validation episodes use the evaluator's own seeds, and reported
+larger step budget continues it as if it had never stopped. A run given a target (`stop_at`)
+finishes at the first evaluation whose validation return reaches it, so a budget is an upper bound,
+not a cost. A first Ctrl-C or SIGTERM lets the episode under way finish, checkpoints there and stops
+(KeyboardInterrupt); a second stops at once. Training episode i of seed s is reset with seed
+``s * 1_000_000 + i``; validation episodes use the evaluator's own seeds, and reported
 figures (expert cards) come from yet another seed set, so nothing reported was selected on.
 """
 
