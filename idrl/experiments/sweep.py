@@ -430,7 +430,8 @@ def hours_left(spec: SweepSpec, grid: list[Cell]) -> tuple[float, list[str]]:
     for cell in grid:
         if _filed(spec, cell).exists():
             continue
-        algo_dir = _run_dir(spec, cell).relative_to(spec.runs).parts[0]
+        folder = _run_dir(spec, cell)
+        algo_dir = folder.relative_to(spec.runs).parts[0]
         key = (algo_dir, cell.task)
         if key not in walls:
             results = (
@@ -444,7 +445,7 @@ def hours_left(spec: SweepSpec, grid: list[Cell]) -> tuple[float, list[str]]:
             unknown.add(f"{algo_dir} {cell.task}")
             continue
         median = walls[key][len(walls[key]) // 2]
-        total += median * (1 - cell_progress(_run_dir(spec, cell))) / 3600
+        total += median * (1 - cell_progress(folder)) / 3600
     return total, sorted(unknown)
 
 
@@ -462,10 +463,15 @@ def describe(spec: SweepSpec) -> str:
         f"# {len(grid)} cell{'' if len(grid) == 1 else 's'} ({summary}):",
     ]
     hours, unknown = hours_left(spec, grid)
-    costed = [
-        f"about {hours:.1f} CPU-hours (each cell at the median wall time of the filed runs of its algorithm and task)"
-    ]
-    missing = [f"not costed, nothing filed yet: {', '.join(unknown)}"] if unknown else []
-    if hours or unknown:
-        lines.append("# left: " + "; ".join(costed * bool(hours) + missing))
+    left = (
+        [
+            f"about {hours:.1f} CPU-hours (each cell at the median wall time of the filed runs of its algorithm and task)"
+        ]
+        if hours
+        else []
+    )
+    if unknown:
+        left.append(f"not costed, nothing filed yet: {', '.join(unknown)}")
+    if left:
+        lines.append("# left: " + "; ".join(left))
     return "\n".join(lines + [f"#   {c.name} ({state})" for c, state in zip(grid, states, strict=True)])

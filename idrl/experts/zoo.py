@@ -171,10 +171,10 @@ def restore_teacher(env_id: str, seed: int, run_dir: Path, teachers: Path | None
 def train_command(config: dict[str, Any]) -> str:
     """The `idrl expert train` line that repeats a VDPO run from its saved config (what it departs
     from the defaults in, beside task, delay, steps and seed)."""
-    parts = [f"idrl expert train --env {config['env_id']} --delay {config['delay']}",
-             f"--steps {config['steps']} --seed {config['seed']}"]  # fmt: skip
     from idrl.experts.vdpo import VDPOConfig  # here: vdpo imports this module
 
+    parts = [f"idrl expert train --env {config['env_id']} --delay {config['delay']}",
+             f"--steps {config['steps']} --seed {config['seed']}"]  # fmt: skip
     for key in ("belief", "eval_every", "stop_at"):
         default = getattr(VDPOConfig, key)
         if config.get(key, default) != default:
