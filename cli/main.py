@@ -16,6 +16,7 @@ from idrl import interrupt
 from idrl.errors import IdrlError
 
 if TYPE_CHECKING:
+    from idrl.experts.zoo import ZooEntry
     from idrl.hub.client import Pushed
 
 
@@ -233,8 +234,14 @@ def expert() -> None:
     help="Run folder [default: runs/experts/<task>/teacher-s<seed>].",
 )
 @click.option("--resume", is_flag=True, help="Continue the run in --out from its checkpoint.")
+@click.option(
+    "--ship", is_flag=True,
+    help="Once finished, ship the teacher (unless the shipped one has a higher validation return) and file the run.",
+)  # fmt: skip
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-def expert_teacher(env_id: str, out: str | None, resume: bool, quiet: bool, **options: object) -> None:
+def expert_teacher(
+    env_id: str, out: str | None, resume: bool, ship: bool, quiet: bool, **options: object
+) -> None:
     """Train the delay-free SAC teacher of a task (shared by all its delays)."""
     from idrl.envs import check_env_id
     from idrl.experts.teacher import TeacherConfig, train_teacher
@@ -244,6 +251,8 @@ def expert_teacher(env_id: str, out: str | None, resume: bool, quiet: bool, **op
     run_dir = Path(out) if out else Path("runs/experts") / env_id.lower() / f"teacher-s{config.seed}"
     result = train_teacher(config, run_dir, resume=resume, progress=not quiet)
     click.echo(f"teacher {env_id}: validation return {result['final_validation_return']:.1f} -> {run_dir}")
+    if ship:
+        _ship_finished(run_dir)
 
 
 @expert.command("train")
@@ -267,10 +276,15 @@ def expert_teacher(env_id: str, out: str | None, resume: bool, quiet: bool, **op
 @threads_option
 @click.option("--root", type=click.Path(file_okay=False), default="runs/experts", show_default=True)
 @click.option("--resume", is_flag=True, help="Continue stopped runs from their checkpoints.")
+@click.option(
+    "--ship", is_flag=True,
+    help="Once finished (and at --stop-at, if given), ship the expert and its teacher (unless the shipped "
+    "ones have higher validation returns) and file both runs.",
+)  # fmt: skip
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def expert_train(
     env_id: str, delay: int, steps: int, belief: str, teacher_steps: int | None, seed: int, eval_every: int,
-    stop_at: str | None, threads: int, root: str, resume: bool, quiet: bool,
+    stop_at: str | None, threads: int, root: str, resume: bool, ship: bool, quiet: bool,
 ) -> None:  # fmt: skip
     """Train the task's teacher (once, shared by all delays) and the VDPO expert for DELAY."""
     from idrl.delay import check_delay
@@ -292,6 +306,8 @@ def expert_train(
         f"vdpo {env_id} D={delay}: validation return {result['final_validation_return']:.1f} at step "
         f"{result['steps']}{reached} -> {run_dir}"
     )
+    if ship:
+        _ship_finished(run_dir)
 
 
 expert.add_command(eval_policy, "eval")
@@ -302,17 +318,24 @@ expert.add_command(eval_policy, "eval")
 @click.option("--teacher", "teacher_dir", required=True, type=click.Path(exists=True, file_okay=False))
 def expert_ship(run_dir: str, teacher_dir: str) -> None:
     """Evaluate a finished VDPO run on the report seeds and add it, with its card, to the zoo."""
-    from idrl.data.manifest import add_standard
     from idrl.experts.zoo import TEACHERS, ship, teacher_key
 
     entry = ship(Path(run_dir), Path(teacher_dir))
-    ev = entry.card["evaluation"]
-    click.echo(
-        f"shipped {entry.env_id} D={entry.delay}: {ev['return_mean']:.2f} +- {ev['return_std']:.2f} -> {entry.path}"
-    )
+    _echo_shipped(entry)
     seed = entry.card["teacher"]["config"].get("seed", 0)
     if not (TEACHERS / teacher_key(entry.env_id, seed) / "card.json").exists():
         click.echo(f"its teacher is not shipped yet: `idrl expert ship-teacher {teacher_dir}` keeps it")
+
+
+def _echo_shipped(entry: ZooEntry) -> None:
+    """Say what was shipped; a new expert's (task, delay) gets its standard dataset's manifest entry."""
+    from idrl.data.manifest import add_standard
+
+    ev = entry.card["evaluation"]
+    what = f"the {entry.env_id} teacher" if entry.is_teacher else f"{entry.env_id} D={entry.delay}"
+    click.echo(f"shipped {what}: {ev['return_mean']:.2f} +- {ev['return_std']:.2f} -> {entry.path}")
+    if entry.is_teacher:
+        return
     standard, added = add_standard(entry.env_id, entry.delay)
     if added:
         click.echo(
@@ -328,11 +351,19 @@ def expert_ship_teacher(run_dir: str) -> None:
     trains the task's teacher again (`idrl expert train` restores it)."""
     from idrl.experts.zoo import ship_teacher
 
-    entry = ship_teacher(Path(run_dir))
-    ev = entry.card["evaluation"]
-    click.echo(
-        f"shipped the {entry.env_id} teacher: {ev['return_mean']:.2f} +- {ev['return_std']:.2f} -> {entry.path}"
-    )
+    _echo_shipped(ship_teacher(Path(run_dir)))
+
+
+def _ship_finished(run_dir: Path) -> None:
+    """--ship: ship the run unless it falls short (see `ship_finished`), and file it either way."""
+    from idrl.experts.zoo import ship_finished
+
+    for done in ship_finished(run_dir):
+        if done.entry is None:
+            click.echo(f"{done.run_dir} not shipped: {done.why_not}")
+        else:
+            _echo_shipped(done.entry)
+        click.echo(f"filed {done.run_dir} -> {done.filed}")
 
 
 _filed_option = click.option(

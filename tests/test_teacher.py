@@ -81,3 +81,34 @@ def test_expert_report_lists_runs_under_way_with_their_resume_command(tmp_path: 
         f"idrl expert teacher --env Pendulum-v1 --seed 0 --eval-every 200 --steps 300 --out {run} --resume"
     )
     assert "| Pendulum-v1 | teacher | 300 | 300 | " in text and f"| stopped | `{command}` |" in text
+
+
+def test_teacher_ship_flag_ships_and_files_the_finished_run(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from idrl_cli.main import main
+
+    from idrl.experts import zoo
+
+    monkeypatch.chdir(tmp_path)  # results/experts, where runs are filed, is relative
+    monkeypatch.setattr(zoo, "TEACHERS", tmp_path / "teachers")
+    monkeypatch.setattr(zoo, "REPORT_EPISODES", 2)
+    args = [
+        "expert",
+        "teacher",
+        "--env",
+        "Pendulum-v1",
+        "--steps",
+        "300",
+        "--out",
+        "run",
+        "--quiet",
+        "--ship",
+    ]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert (
+        "shipped the Pendulum-v1 teacher" in out
+        and (tmp_path / "teachers" / "pendulum-v1-s0" / "card.json").exists()
+    )
+    assert (tmp_path / "results" / "experts" / tmp_path.name / "run" / "metrics.jsonl").exists()

@@ -187,6 +187,33 @@ def test_ship_then_collect_with_the_expert(
         zoo.file_run(tmp_path / "run" / "policy", filed)
 
 
+def test_ship_on_finish_ships_the_teacher_first_and_never_a_worse_or_short_run(
+    teacher: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(zoo, "ZOO", tmp_path / "zoo")
+    monkeypatch.setattr(zoo, "TEACHERS", tmp_path / "teachers")
+    monkeypatch.setattr(zoo, "REPORT_EPISODES", 2)
+    filed = tmp_path / "filed"
+    train_vdpo(tiny(teacher, 400), tmp_path / "runs" / "run", progress=False)
+    first = zoo.ship_finished(tmp_path / "runs" / "run", filed)
+    assert [d.run_dir for d in first] == [teacher.parent, tmp_path / "runs" / "run"]
+    assert all(d.entry is not None for d in first) and first[0].entry.is_teacher
+    assert (filed / "runs" / "run" / "result.json").exists() and (
+        filed / teacher.parent.parent.name / "teacher"
+    ).exists()
+    card = (tmp_path / "zoo" / "pendulum-v1-d2" / "card.json").read_text()
+    again = zoo.ship_finished(tmp_path / "runs" / "run", filed)  # the teacher is shipped: left alone
+    assert len(again) == 1 and again[0].entry is None and "validation return as high" in again[0].why_not
+    assert (tmp_path / "zoo" / "pendulum-v1-d2" / "card.json").read_text() == card
+    short = replace(tiny(teacher, 400), stop_at=1e9)
+    train_vdpo(short, tmp_path / "runs" / "short", progress=False)
+    (done,) = zoo.ship_finished(tmp_path / "runs" / "short", filed)
+    assert (
+        done.entry is None and "missed --stop-at" in done.why_not and done.filed == filed / "runs" / "short"
+    )
+    assert (tmp_path / "zoo" / "pendulum-v1-d2" / "card.json").read_text() == card
+
+
 def test_a_shipped_teacher_is_restored_instead_of_trained(
     teacher: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -42,6 +42,10 @@ class ZooEntry:
     path: Path
     card: dict[str, Any]
 
+    @property
+    def is_teacher(self) -> bool:
+        return "delay" not in self.card
+
     @staticmethod
     def of(card: dict[str, Any], path: Path) -> ZooEntry:
         """The entry of a card (a teacher's has no delay: 0)."""
@@ -219,12 +223,74 @@ def ship(run_dir: Path, teacher_dir: Path, zoo: Path | None = None, which: str =
     return _place(run_dir / which, card, target)
 
 
+@dataclass(frozen=True)
+class Shipping:
+    """What `--ship` did with one finished run: the entry shipped (None: `why_not` says why), and
+    where the run was filed."""
+
+    run_dir: Path
+    entry: ZooEntry | None
+    why_not: str
+    filed: Path
+
+
+def _ship_one(
+    run_dir: Path, teacher_dir: Path | None, zoo: Path | None, teachers: Path | None
+) -> tuple[ZooEntry | None, str]:
+    config = json.loads((run_dir / "config.json").read_text())
+    result = json.loads((run_dir / "result.json").read_text())
+    if result.get("stop_at") is not None and not result.get("reached_stop_at"):
+        return (
+            None,
+            f"its best validation return {result['best_validation_return']:.2f} missed --stop-at {result['stop_at']:.2f}",
+        )
+    if teacher_dir is None:
+        target = (teachers or TEACHERS) / teacher_key(config["env_id"], config["seed"])
+    else:
+        target = (zoo or ZOO) / zoo_key(config["env_id"], config["delay"])
+    if (target / CARD_FILE).exists():
+        card = json.loads((target / CARD_FILE).read_text())
+        shipped = (card["result"] if teacher_dir is None else card["vdpo"]["result"])[
+            "best_validation_return"
+        ]
+        if shipped >= result["best_validation_return"]:
+            return None, (
+                f"{target} is shipped with a validation return as high "
+                f"({shipped:.2f}; this run's best {result['best_validation_return']:.2f})"
+            )
+    entry = ship_teacher(run_dir, teachers) if teacher_dir is None else ship(run_dir, teacher_dir, zoo)
+    return entry, ""
+
+
+def ship_finished(
+    run_dir: Path, filed: Path = FILED, zoo: Path | None = None, teachers: Path | None = None
+) -> list[Shipping]:
+    """`--ship`: ship a run that has just finished and file it. A teacher run goes onto the teacher
+    shelf; a VDPO run into the zoo, after its teacher (read from its config) where none is shipped
+    for that task and seed. A run is not shipped if it missed its `--stop-at`, or if the policy
+    shipped for its key was selected at a validation return as high: the choice reads validation
+    returns only, the report seeds stay out of every selection."""
+    run_dir = Path(run_dir)
+    _check_finished(run_dir)
+    config = json.loads((run_dir / "config.json").read_text())
+    done = []
+    teacher_dir = Path(config["teacher"]).parent if "teacher" in config else None
+    if teacher_dir is not None:
+        teacher = json.loads((teacher_dir / "config.json").read_text())
+        if not (
+            (teachers or TEACHERS) / teacher_key(teacher["env_id"], teacher["seed"]) / CARD_FILE
+        ).exists():
+            done += ship_finished(teacher_dir, filed, zoo, teachers)
+    entry, why_not = _ship_one(run_dir, teacher_dir, zoo, teachers)
+    return [*done, Shipping(run_dir, entry, why_not, file_run(run_dir, filed))]
+
+
 def file_run(run_dir: Path, filed: Path = FILED) -> Path:
     """Copy a finished teacher or VDPO run's config, result and curve to `filed`/<task>/<run>/, so
     that its figures outlive the machine it trained on (run folders, checkpoints included, do not)."""
     run_dir = Path(run_dir)
     _check_finished(run_dir)
-    target = Path(filed) / run_dir.parent.name / run_dir.name
+    target = Path(filed) / run_dir.resolve().parent.name / run_dir.resolve().name  # "run" has a parent too
     with atomic_dir(target, replace=True) as tmp:
         for name in FILED_FILES:
             if (run_dir / name).exists():
