@@ -264,6 +264,10 @@ def expert_teacher(
     help="The belief of the current state: an MLP head on the policy, or a one-step model rolled out.",
 )  # fmt: skip
 @click.option(
+    "--belief-horizon", type=int, default=1, show_default=True,
+    help="Rollout belief: the steps of its rollout its loss trains on (1 to the delay).",
+)  # fmt: skip
+@click.option(
     "--teacher-steps", type=int, default=None,
     help="Teacher steps, when one is trained [default: the task's budget; a shipped teacher is used if there is one].",
 )  # fmt: skip
@@ -283,8 +287,8 @@ def expert_teacher(
 )  # fmt: skip
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def expert_train(
-    env_id: str, delay: int, steps: int, belief: str, teacher_steps: int | None, seed: int, eval_every: int,
-    stop_at: str | None, threads: int, root: str, resume: bool, ship: bool, quiet: bool,
+    env_id: str, delay: int, steps: int, belief: str, belief_horizon: int, teacher_steps: int | None, seed: int,
+    eval_every: int, stop_at: str | None, threads: int, root: str, resume: bool, ship: bool, quiet: bool,
 ) -> None:  # fmt: skip
     """Train the task's teacher (once, shared by all delays) and the VDPO expert for DELAY."""
     from idrl.delay import check_delay
@@ -299,7 +303,8 @@ def expert_train(
         env_id=env_id, steps=teacher_steps, seed=seed, eval_every=eval_every, threads=threads
     )
     config = VDPOConfig(env_id=env_id, delay=delay, teacher="", steps=steps, seed=seed, eval_every=eval_every,
-                        threads=threads, belief=belief, stop_at=stop_at_target(stop_at, env_id, delay))  # fmt: skip
+                        threads=threads, belief=belief, belief_horizon=belief_horizon,
+                        stop_at=stop_at_target(stop_at, env_id, delay))  # fmt: skip
     run_dir, result = train_expert(teacher, config, Path(root), resume=resume, progress=not quiet)
     reached = f" (reached --stop-at {result['stop_at']:.2f})" if result.get("reached_stop_at") else ""
     click.echo(

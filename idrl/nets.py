@@ -125,6 +125,14 @@ class RolloutBelief(nn.Module):
         self.state_std.copy_(states.std(0).clamp_min(floor))
         self.delta_std.copy_(deltas.std(0).clamp_min(floor))
 
+    def fit_scale(self, x: torch.Tensor, window: torch.Tensor) -> None:
+        """`set_scale` from rows of x_t (N, ...) and of their true s_{t-D+1..t} (N, D*S)."""
+        windows = window.view(len(window), -1, self.state_dim)
+        path = torch.cat([x[:, None, : self.state_dim], windows], 1)  # s_{t-D}, ..., s_t
+        self.set_scale(
+            windows.reshape(-1, self.state_dim), (path[:, 1:] - path[:, :-1]).reshape(-1, self.state_dim)
+        )
+
     def normalise(self, state: torch.Tensor) -> torch.Tensor:
         return (state - self.state_mean) / self.state_std
 
@@ -141,12 +149,20 @@ class RolloutBelief(nn.Module):
             predicted.append(state)
         return torch.stack(predicted, -2)
 
-    def loss(self, x: torch.Tensor, next_state: torch.Tensor) -> torch.Tensor:
-        """One-step squared error, in units of each state's std, of the first transition of x's window,
-        (s_{t-D}, a_{t-D}) -> s_{t-D+1}. Every transition is the first one of some row, so this sees
-        all of them at a D-th of the cost of training on whole windows."""
+    def loss(self, x: torch.Tensor, window: torch.Tensor, horizon: int = 1) -> torch.Tensor:
+        """Squared error, in units of each state's std, of the model rolled `horizon` steps from
+        s_{t-D} over x's actions, against the true s_{t-D+1}, ... (`window`: s_{t-D+1..t}, (..., D*S)).
+        Horizon 1 trains on one-step errors: every transition is the first of some row, so it sees
+        all of them at a D-th of the cost of whole windows. A longer horizon trains the model against
+        the compounding of its own errors, which is what the policy's s_t suffers, at one more pass
+        (and its backward) per step."""
         state, actions = split_augmented(x, self.state_dim, self.delay)
-        return (((self.step(state, actions[..., 0, :]) - next_state) / self.state_std) ** 2).mean()
+        targets = window.reshape(*window.shape[:-1], self.delay, self.state_dim)
+        error = torch.zeros(())
+        for k in range(horizon):
+            state = self.step(state, actions[..., k, :])
+            error = error + (((state - targets[..., k, :]) / self.state_std) ** 2).mean()
+        return error / horizon
 
 
 class BeliefActor(SquashedGaussianActor):

@@ -13,7 +13,8 @@ This implementation, and where it departs from the reference code (see docs/expe
   (`VDPOConfig.belief`): ``head``, an MLP head on the policy's trunk predicting s_{t-D+1}, ..., s_t
   (MSE), trained jointly with the policy on KL + belief loss (enough for InvertedPendulum and
   Hopper); or ``rollout``, a one-step dynamics model rolled over the pending actions
-  (`idrl.nets.RolloutBelief`, trained on one-step errors), whose predicted s_t the actor sees
+  (`idrl.nets.RolloutBelief`, trained on its errors over the first `belief_horizon` steps of
+  the window, one by default), whose predicted s_t the actor sees
   beside x_t and which, as the reference's transformer, only its own loss trains;
 * the policy loss is the closed-form KL(pi_D(.|x_t) || pi_teacher(.|s_t)) between the pre-tanh
   Gaussians, as in the reference: every `update_every` environment steps, `updates` gradient steps
@@ -60,6 +61,7 @@ class VDPOConfig:
     updates: int = 1_000
     belief: str = "head"  # "head" or "rollout" (see the module docstring)
     belief_hidden: tuple[int, ...] = (256, 256)  # the rollout model's layers
+    belief_horizon: int = 1  # the rollout steps its loss trains on (1: one-step errors; up to D)
     belief_weight: float = 1.0
     belief_scale_rows: int = 20_000  # rows drawn to set the rollout model's scales each round
     eval_every: int = 10_000
@@ -126,7 +128,7 @@ class VDPOAgent:
                 with torch.no_grad():
                     predicted = self.actor.belief.rollout(x)[:, -1]  # s_t as the policy will see it
                 features = self.actor.features_given(x, predicted)
-                belief = self.actor.belief.loss(x, target[:, : self.obs_dim])  # s_{t-D+1}
+                belief = self.actor.belief.loss(x, target, cfg.belief_horizon)
             else:
                 features = self.actor.features(x)
                 belief = ((self.belief_head(features) - target) ** 2).mean()
@@ -139,12 +141,7 @@ class VDPOAgent:
     def _set_belief_scale(self, rng: np.random.Generator) -> None:
         """The rollout model's scales from a sample of the data so far (it grows as the policy improves)."""
         idx = rng.integers(0, self.size, size=min(self.size, self.config.belief_scale_rows))
-        windows = torch.from_numpy(self.targets[idx]).view(len(idx), -1, self.obs_dim)  # s_{t-D+1..t}
-        starts = torch.from_numpy(self.x[idx, : self.obs_dim])[:, None]  # s_{t-D}
-        path = torch.cat([starts, windows], 1)
-        self.actor.belief.set_scale(
-            windows.reshape(-1, self.obs_dim), (path[:, 1:] - path[:, :-1]).reshape(-1, self.obs_dim)
-        )
+        self.actor.belief.fit_scale(torch.from_numpy(self.x[idx]), torch.from_numpy(self.targets[idx]))
 
     def policy(self) -> ActorPolicy:
         return ActorPolicy(self.spec, copy.deepcopy(self.actor))
@@ -174,6 +171,8 @@ def vdpo_loop(config: VDPOConfig) -> LoopConfig:
         raise IdrlError(f"unknown belief {config.belief!r}; choose head or rollout")
     if config.belief == "rollout" and config.delay < 1:
         raise IdrlError("the rollout belief needs a delay of at least 1")
+    if config.belief == "rollout" and not 1 <= config.belief_horizon <= config.delay:
+        raise IdrlError(f"--belief-horizon must lie in 1..{config.delay} (the delay)")
     return LoopConfig(
         env_id=config.env_id, delay=config.delay, observation="augmented", pre_actions="zeros", steps=config.steps,
         seed=config.seed, eval_every=config.eval_every, eval_episodes=config.eval_episodes,
@@ -209,7 +208,7 @@ def train_expert(
 ) -> tuple[Path, dict]:
     """`idrl expert train`: the task's teacher in root/<task>/teacher-s<seed> (restored from the
     shipped teachers, or trained, or resumed from its checkpoint, unless finished), then the VDPO
-    expert in root/<task>/vdpo[-<belief>]-d<D>-s<seed> distilled from its best policy (`vdpo.teacher` is set
+    expert in root/<task>/vdpo[-<belief>][-h<horizon>]-d<D>-s<seed> distilled from its best policy (`vdpo.teacher` is set
     here). Both configs are checked before either trains, so a bad VDPO option fails at once, not
     after hours of teacher training."""
     task_dir = Path(root) / teacher.env_id.lower()
@@ -227,5 +226,7 @@ def train_expert(
             teacher, teacher_dir, resume=(teacher_dir / "checkpoint.pt").exists(), progress=progress
         )
     name = "vdpo" if vdpo.belief == "head" else f"vdpo-{vdpo.belief}"  # the default keeps its old name
+    if vdpo.belief_horizon != 1:
+        name += f"-h{vdpo.belief_horizon}"
     run_dir = task_dir / f"{name}-d{vdpo.delay}-s{vdpo.seed}"
     return run_dir, train_vdpo(vdpo, run_dir, resume=resume, progress=progress)

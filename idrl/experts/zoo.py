@@ -179,7 +179,7 @@ def train_command(config: dict[str, Any]) -> str:
 
     parts = [f"idrl expert train --env {config['env_id']} --delay {config['delay']}",
              f"--steps {config['steps']} --seed {config['seed']}"]  # fmt: skip
-    for key in ("belief", "eval_every", "stop_at"):
+    for key in ("belief", "belief_horizon", "eval_every", "stop_at"):
         default = getattr(VDPOConfig, key)
         if config.get(key, default) != default:
             parts.append(f"--{key.replace('_', '-')} {config[key]}")
