@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import json
-from dataclasses import replace
+import shutil
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import gymnasium as gym
@@ -21,7 +22,7 @@ from idrl.experts import zoo
 from idrl.experts.paper import stop_at_target
 from idrl.experts.teacher import TeacherConfig, actor_spec
 from idrl.experts.vdpo import VDPOConfig, gaussian_kl, train_expert, train_vdpo
-from idrl.nets import BeliefActor
+from idrl.nets import BeliefActor, RolloutBelief
 from idrl.policy import ActorPolicy, load_policy, save_policy
 from idrl.train import loop as loop_module
 
@@ -93,6 +94,25 @@ def test_the_rollout_belief_learns_the_dynamics_and_ships_inside_the_policy(
     with torch.no_grad():
         predicted = student.actor.belief.rollout(x)[:, -1]
     assert ((predicted - s) ** 2).mean() < ((x[:, :3] - s) ** 2).mean() / 2
+
+
+def test_the_belief_horizon_trains_on_that_many_steps_of_the_rollout(teacher: Path, tmp_path: Path) -> None:
+    torch.manual_seed(0)
+    belief = RolloutBelief(state_dim=3, act_dim=1, delay=4, hidden=(16,))
+    x, window = torch.randn(8, 3 + 4), torch.randn(8, 4 * 3)
+    with torch.no_grad():
+        errors = ((belief.rollout(x) - window.view(8, 4, 3)) ** 2).mean((0, 2))  # the scales are 1 here
+        for horizon in (1, 2, 4):
+            torch.testing.assert_close(belief.loss(x, window, horizon), errors[:horizon].mean())
+    with pytest.raises(IdrlError, match=r"--belief-horizon must lie in 1\.\.2"):
+        train_vdpo(
+            replace(tiny(teacher, 400, belief="rollout"), belief_horizon=3), tmp_path / "x", progress=False
+        )
+    config = replace(tiny(teacher, 400, belief="rollout"), belief_horizon=2)
+    assert "--belief rollout --belief-horizon 2" in zoo.train_command(json.loads(json.dumps(asdict(config))))
+    shutil.copytree(teacher.parent, tmp_path / "runs" / "pendulum-v1" / "teacher-s0")  # finished: not trained
+    run_dir, _ = train_expert(TeacherConfig(env_id="Pendulum-v1"), config, tmp_path / "runs", progress=False)
+    assert run_dir.name == "vdpo-rollout-h2-d2-s0"
 
 
 @pytest.mark.parametrize("belief", ["head", "rollout"])
