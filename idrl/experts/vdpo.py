@@ -14,7 +14,8 @@ This implementation, and where it departs from the reference code (see docs/expe
   (MSE), trained jointly with the policy on KL + belief loss (enough for InvertedPendulum and
   Hopper); or ``rollout``, a one-step dynamics model rolled over the pending actions
   (`idrl.nets.RolloutBelief`, trained on its errors over the first `belief_horizon` steps of
-  the window, one by default), whose predicted s_t the actor sees
+  the window, one by default: results/bench-belief-horizon.md weighs the cost of longer horizons
+  against their error), whose predicted s_t the actor sees
   beside x_t and which, as the reference's transformer, only its own loss trains;
 * the policy loss is the closed-form KL(pi_D(.|x_t) || pi_teacher(.|s_t)) between the pre-tanh
   Gaussians, as in the reference: every `update_every` environment steps, `updates` gradient steps
