@@ -3,7 +3,7 @@
 The rollout belief (`idrl.nets.RolloutBelief`) predicts s_t by applying a one-step model D times,
 and the delayed policy sees that prediction; trained on one-step errors (`belief_horizon` 1, the
 default), its errors compound over the D steps. This trains fresh belief models, one per
-`--horizons` value, on the same rows of a VDPO rollout run's checkpoint (the x_t and true
+`--horizons` value (and `--hidden` width), on the same rows of a VDPO rollout run's checkpoint (the x_t and true
 s_{t-D+1..t} its delayed policy collected), with the same batches and the same number of steps, and
 measures on held-out rows (the run's last `--test-rows`, never trained on) the error of each
 predicted step in units of each state's std, and what it costs the policy: the KL between the
@@ -29,6 +29,12 @@ def main() -> None:
         "--checkpoint", type=Path, required=True, help="a rollout-belief VDPO run's checkpoint.pt"
     )
     parser.add_argument("--horizons", type=int, nargs="+", default=[1, 10])
+    parser.add_argument(
+        "--hidden",
+        nargs="+",
+        default=None,
+        help="belief layer widths to compare, e.g. 256,256 512,512 [the run's]",
+    )
     parser.add_argument("--steps", type=int, default=5000, help="gradient steps per model")
     parser.add_argument("--test-rows", type=int, default=20_000)
     parser.add_argument("--out", type=Path, default=Path("results/bench-belief-horizon.json"))
@@ -75,9 +81,12 @@ def main() -> None:
     rows.append(
         {"model": f"the run's own (one-step, {state['step']} steps of updates, all rows)", **measure(own)}
     )
-    for horizon in args.horizons:
+    widths = (
+        [tuple(int(w) for w in h.split(",")) for h in args.hidden] if args.hidden else [config.belief_hidden]
+    )
+    for hidden, horizon in [(h, k) for h in widths for k in args.horizons]:
         torch.manual_seed(0)
-        belief = RolloutBelief(obs_dim, act_dim, delay, config.belief_hidden)
+        belief = RolloutBelief(obs_dim, act_dim, delay, hidden)
         sample = np.random.default_rng(0).integers(
             0, len(train_x), size=min(len(train_x), config.belief_scale_rows)
         )
@@ -89,8 +98,8 @@ def main() -> None:
             idx = torch.from_numpy(rng.integers(0, len(train_x), size=config.batch_size))
             gradient_step(opt, belief.loss(train_x[idx], train_w[idx], horizon))
         ms = 1000 * (time.perf_counter() - start) / args.steps
-        rows.append({"model": f"horizon {horizon}, {args.steps} steps", "horizon": horizon, "ms_per_step": ms,
-                     **measure(belief)})  # fmt: skip
+        rows.append({"model": f"{'-'.join(map(str, hidden))} net, horizon {horizon}, {args.steps} steps",
+                     "hidden": hidden, "horizon": horizon, "ms_per_step": ms, **measure(belief)})  # fmt: skip
         print(rows[-1]["model"], f"{ms:.1f} ms/step", rows[-1]["teacher_kl_at_prediction"])
 
     result = {**bench_record("belief-horizon", commit, 1), "checkpoint": str(args.checkpoint),
@@ -100,7 +109,7 @@ def main() -> None:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
     lines = [
-        *bench_header("The rollout belief trained on one step or on its whole rollout", result),
+        *bench_header("The rollout belief: its loss horizon and its width", result),
         f"{config.env_id}, delay {delay}: rows of `{args.checkpoint}` (step {state['step']}), the last "
         f"{args.test_rows} held out; fresh models trained {args.steps} steps (batch {config.batch_size}, "
         f"lr {config.lr}) on the same batches of the other {len(train_x)} rows.",
