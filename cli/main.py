@@ -236,7 +236,7 @@ def expert() -> None:
 @click.option("--resume", is_flag=True, help="Continue the run in --out from its checkpoint.")
 @click.option(
     "--ship", is_flag=True,
-    help="Once finished, ship the teacher (unless the shipped one has a higher validation return) and file the run.",
+    help="Once finished, ship the teacher (unless the shipped one's validation return is as high) and file the run.",
 )  # fmt: skip
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def expert_teacher(
@@ -282,8 +282,8 @@ def expert_teacher(
 @click.option("--resume", is_flag=True, help="Continue stopped runs from their checkpoints.")
 @click.option(
     "--ship", is_flag=True,
-    help="Once finished (and at --stop-at, if given), ship the expert and its teacher (unless the shipped "
-    "ones have higher validation returns) and file both runs.",
+    help="Once finished (and at --stop-at, if given), ship the expert and its teacher (unless shipped "
+    "ones have validation returns as high) and file both runs.",
 )  # fmt: skip
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def expert_train(

@@ -108,6 +108,8 @@ def test_the_belief_horizon_trains_on_that_many_steps_of_the_rollout(teacher: Pa
         train_vdpo(
             replace(tiny(teacher, 400, belief="rollout"), belief_horizon=3), tmp_path / "x", progress=False
         )
+    with pytest.raises(IdrlError, match="applies to the rollout belief only"):
+        train_vdpo(replace(tiny(teacher, 400), belief_horizon=2), tmp_path / "x", progress=False)
     config = replace(tiny(teacher, 400, belief="rollout"), belief_horizon=2)
     assert "--belief rollout --belief-horizon 2" in zoo.train_command(json.loads(json.dumps(asdict(config))))
     shutil.copytree(teacher.parent, tmp_path / "runs" / "pendulum-v1" / "teacher-s0")  # finished: not trained

@@ -174,6 +174,8 @@ def vdpo_loop(config: VDPOConfig) -> LoopConfig:
         raise IdrlError("the rollout belief needs a delay of at least 1")
     if config.belief == "rollout" and not 1 <= config.belief_horizon <= config.delay:
         raise IdrlError(f"--belief-horizon must lie in 1..{config.delay} (the delay)")
+    if config.belief == "head" and config.belief_horizon != 1:
+        raise IdrlError("--belief-horizon applies to the rollout belief only: add --belief rollout")
     return LoopConfig(
         env_id=config.env_id, delay=config.delay, observation="augmented", pre_actions="zeros", steps=config.steps,
         seed=config.seed, eval_every=config.eval_every, eval_episodes=config.eval_episodes,
