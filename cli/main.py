@@ -323,12 +323,12 @@ expert.add_command(eval_policy, "eval")
 @click.option("--teacher", "teacher_dir", required=True, type=click.Path(exists=True, file_okay=False))
 def expert_ship(run_dir: str, teacher_dir: str) -> None:
     """Evaluate a finished VDPO run on the report seeds and add it, with its card, to the zoo."""
-    from idrl.experts.zoo import TEACHERS, ship, teacher_key
+    from idrl.experts.zoo import shelved_teacher, ship
 
     entry = ship(Path(run_dir), Path(teacher_dir))
     _echo_shipped(entry)
     seed = entry.card["teacher"]["config"].get("seed", 0)
-    if not (TEACHERS / teacher_key(entry.env_id, seed) / "card.json").exists():
+    if not (shelved_teacher(entry.env_id, seed) / "card.json").exists():
         click.echo(f"its teacher is not shipped yet: `idrl expert ship-teacher {teacher_dir}` keeps it")
 
 

@@ -117,6 +117,11 @@ def teacher_key(env_id: str, seed: int) -> str:
     return f"{env_id.lower()}-s{seed}"
 
 
+def shelved_teacher(env_id: str, seed: int, teachers: Path | None = None) -> Path:
+    """The folder of the shipped teacher for (task, seed), whether or not it is there yet."""
+    return (teachers or TEACHERS) / teacher_key(env_id, seed)
+
+
 def list_teachers(teachers: Path | None = None) -> list[ZooEntry]:
     """Every shipped teacher (delay 0), sorted by task and seed."""
     return sorted(_shelf(teachers or TEACHERS), key=lambda e: (e.env_id, e.card["seed"]))
@@ -151,14 +156,14 @@ def ship_teacher(teacher_dir: Path, teachers: Path | None = None) -> ZooEntry:
         "hardware": hardware(),
         "software": software_versions(),  # the evaluation's: MuJoCo releases move returns a little
     }
-    target = (teachers or TEACHERS) / teacher_key(policy.spec.env_id, config["seed"])
+    target = shelved_teacher(policy.spec.env_id, config["seed"], teachers)
     return _place(teacher_dir / "best", card, target)
 
 
 def restore_teacher(env_id: str, seed: int, run_dir: Path, teachers: Path | None = None) -> bool:
     """Make `run_dir` the finished teacher run of the shipped teacher for (task, seed), if one is
     shipped and `run_dir` holds no run yet (an unfinished local run is left to resume); True if restored."""
-    shipped = (teachers or TEACHERS) / teacher_key(env_id, seed)
+    shipped = shelved_teacher(env_id, seed, teachers)
     run_dir = Path(run_dir)
     if not (shipped / CARD_FILE).exists() or run_dir.exists():
         return False
@@ -235,9 +240,8 @@ class Shipping:
 
 
 def _ship_one(
-    run_dir: Path, teacher_dir: Path | None, zoo: Path | None, teachers: Path | None
+    run_dir: Path, config: dict[str, Any], teacher_dir: Path | None, zoo: Path | None, teachers: Path | None
 ) -> tuple[ZooEntry | None, str]:
-    config = json.loads((run_dir / "config.json").read_text())
     result = json.loads((run_dir / "result.json").read_text())
     if result.get("stop_at") is not None and not result.get("reached_stop_at"):
         return (
@@ -245,7 +249,7 @@ def _ship_one(
             f"its best validation return {result['best_validation_return']:.2f} missed --stop-at {result['stop_at']:.2f}",
         )
     if teacher_dir is None:
-        target = (teachers or TEACHERS) / teacher_key(config["env_id"], config["seed"])
+        target = shelved_teacher(config["env_id"], config["seed"], teachers)
     else:
         target = (zoo or ZOO) / zoo_key(config["env_id"], config["delay"])
     if (target / CARD_FILE).exists():
@@ -277,11 +281,9 @@ def ship_finished(
     teacher_dir = Path(config["teacher"]).parent if "teacher" in config else None
     if teacher_dir is not None:
         teacher = json.loads((teacher_dir / "config.json").read_text())
-        if not (
-            (teachers or TEACHERS) / teacher_key(teacher["env_id"], teacher["seed"]) / CARD_FILE
-        ).exists():
+        if not (shelved_teacher(teacher["env_id"], teacher["seed"], teachers) / CARD_FILE).exists():
             done += ship_finished(teacher_dir, filed, zoo, teachers)
-    entry, why_not = _ship_one(run_dir, teacher_dir, zoo, teachers)
+    entry, why_not = _ship_one(run_dir, config, teacher_dir, zoo, teachers)
     return [*done, Shipping(run_dir, entry, why_not, file_run(run_dir, filed))]
 
 
