@@ -30,6 +30,13 @@ def main() -> None:
     )
     parser.add_argument("--horizons", type=int, nargs="+", default=[1, 10])
     parser.add_argument(
+        "--kinds",
+        nargs="+",
+        default=["rollout"],
+        choices=["rollout", "direct"],
+        help="belief models (a direct one trains on the whole window: --horizons apply to rollout only)",
+    )
+    parser.add_argument(
         "--hidden",
         nargs="+",
         default=None,
@@ -44,7 +51,7 @@ def main() -> None:
     import torch
 
     from idrl.experts.vdpo import VDPOConfig, gaussian_kl
-    from idrl.nets import RolloutBelief
+    from idrl.nets import BELIEFS, Belief, RolloutBelief
     from idrl.policy import load_policy
     from idrl.provenance import bench_header, bench_record, git_commit
     from idrl.train.updates import gradient_step
@@ -63,9 +70,9 @@ def main() -> None:
     train_x, train_w = x[: -args.test_rows], window[: -args.test_rows]
     test_x, test_w = x[-args.test_rows :], window[-args.test_rows :]
 
-    def measure(belief: RolloutBelief) -> dict[str, object]:
+    def measure(belief: Belief) -> dict[str, object]:
         with torch.no_grad():
-            predicted = belief.rollout(test_x)
+            predicted = belief.predict(test_x)
             true = test_w.view(len(test_w), delay, obs_dim)
             per_step = (((predicted - true) / belief.state_std) ** 2).mean((0, 2))
             at_prediction = teacher.distribution_params(predicted[:, -1])
@@ -84,9 +91,15 @@ def main() -> None:
     widths = (
         [tuple(int(w) for w in h.split(",")) for h in args.hidden] if args.hidden else [config.belief_hidden]
     )
-    for hidden, horizon in [(h, k) for h in widths for k in args.horizons]:
+    models = [
+        (kind, h, k if kind == "rollout" else delay)
+        for kind in args.kinds
+        for h in widths
+        for k in (args.horizons if kind == "rollout" else [delay])
+    ]
+    for kind, hidden, horizon in models:
         torch.manual_seed(0)
-        belief = RolloutBelief(obs_dim, act_dim, delay, hidden)
+        belief = BELIEFS[kind](obs_dim, act_dim, delay, hidden)
         sample = np.random.default_rng(0).integers(
             0, len(train_x), size=min(len(train_x), config.belief_scale_rows)
         )
@@ -98,8 +111,9 @@ def main() -> None:
             idx = torch.from_numpy(rng.integers(0, len(train_x), size=config.batch_size))
             gradient_step(opt, belief.loss(train_x[idx], train_w[idx], horizon))
         ms = 1000 * (time.perf_counter() - start) / args.steps
-        rows.append({"model": f"{'-'.join(map(str, hidden))} net, horizon {horizon}, {args.steps} steps",
-                     "hidden": hidden, "horizon": horizon, "ms_per_step": ms, **measure(belief)})  # fmt: skip
+        rows.append({"model": f"{kind}, {'-'.join(map(str, hidden))} net, horizon {horizon}, {args.steps} steps",
+                     "kind": kind, "hidden": hidden, "horizon": horizon, "ms_per_step": ms,
+                     **measure(belief)})  # fmt: skip
         print(rows[-1]["model"], f"{ms:.1f} ms/step", rows[-1]["teacher_kl_at_prediction"])
 
     result = {**bench_record("belief-horizon", commit, 1), "checkpoint": str(args.checkpoint),

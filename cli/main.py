@@ -260,8 +260,9 @@ def expert_teacher(
 @click.option("--delay", type=int, required=True, help="Constant observation delay D (steps).")
 @click.option("--steps", type=int, default=200_000, show_default=True, help="VDPO environment steps.")
 @click.option(
-    "--belief", type=click.Choice(["head", "rollout"]), default="head", show_default=True,
-    help="The belief of the current state: an MLP head on the policy, or a one-step model rolled out.",
+    "--belief", type=click.Choice(["head", "rollout", "direct"]), default="head", show_default=True,
+    help="The belief of the current state: an MLP head on the policy, a one-step model rolled out, or "
+    "one network predicting the window at once.",
 )  # fmt: skip
 @click.option(
     "--belief-horizon", type=int, default=1, show_default=True,

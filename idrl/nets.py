@@ -102,67 +102,97 @@ class TwinQ(nn.Module):
         return self.q1(x).squeeze(-1), self.q2(x).squeeze(-1)
 
 
-class RolloutBelief(nn.Module):
-    """A belief of s_{t-D+1}, ..., s_t given x_t = (s_{t-D}, a_{t-D..t-1}): a one-step dynamics model
-    rolled forward over the pending actions, s'_{k+1} = s'_k + sigma_delta * f((s'_k - mu) / sigma, a_k).
+class Belief(nn.Module):
+    """A belief of s_{t-D+1}, ..., s_t given x_t = (s_{t-D}, a_{t-D..t-1}), in the units of each state's
+    std: its scales are buffers set from data (`fit_scale`), so that a state's large dimensions
+    (velocities) do not drown the small ones. Subclasses say how a window is predicted."""
 
-    The scales (state mean and std, std of one-step changes) are buffers set from data
-    (`set_scale`), so that a state's large dimensions (velocities) do not drown the small ones.
-    """
-
-    def __init__(self, state_dim: int, act_dim: int, delay: int, hidden: tuple[int, ...]) -> None:
+    def __init__(self, state_dim: int, delay: int) -> None:
         super().__init__()
         self.state_dim, self.delay = state_dim, delay
-        self.net = mlp(state_dim + act_dim, state_dim, hidden)
         self.register_buffer("state_mean", torch.zeros(state_dim))
         self.register_buffer("state_std", torch.ones(state_dim))
-        self.register_buffer("delta_std", torch.ones(state_dim))
+
+    def predict(self, x: torch.Tensor, steps: int | None = None) -> torch.Tensor:
+        """Predicted s_{t-D+1}, ..., s_{t-D+steps} (all D by default), shape (..., steps, S)."""
+        raise NotImplementedError
 
     @torch.no_grad()
-    def set_scale(self, states: torch.Tensor, deltas: torch.Tensor, floor: float = 1e-3) -> None:
-        """Scales from rows of states (N, S) and of one-step state changes (N, S)."""
-        self.state_mean.copy_(states.mean(0))
-        self.state_std.copy_(states.std(0).clamp_min(floor))
-        self.delta_std.copy_(deltas.std(0).clamp_min(floor))
-
-    def fit_scale(self, x: torch.Tensor, window: torch.Tensor) -> None:
-        """`set_scale` from rows of x_t (N, ...) and of their true s_{t-D+1..t} (N, D*S)."""
+    def fit_scale(self, x: torch.Tensor, window: torch.Tensor, floor: float = 1e-3) -> None:
+        """The scales from rows of x_t (N, ...) and of their true s_{t-D+1..t} (N, D*S)."""
         windows = window.view(len(window), -1, self.state_dim)
         path = torch.cat([x[:, None, : self.state_dim], windows], 1)  # s_{t-D}, ..., s_t
-        self.set_scale(
-            windows.reshape(-1, self.state_dim), (path[:, 1:] - path[:, :-1]).reshape(-1, self.state_dim)
-        )
+        self.state_mean.copy_(windows.reshape(-1, self.state_dim).mean(0))
+        self.state_std.copy_(windows.reshape(-1, self.state_dim).std(0).clamp_min(floor))
+        self._fit_steps(path, floor)
+
+    def _fit_steps(self, path: torch.Tensor, floor: float) -> None:
+        """The subclass's own scales from true paths s_{t-D}, ..., s_t (N, D + 1, S)."""
 
     def normalise(self, state: torch.Tensor) -> torch.Tensor:
         return (state - self.state_mean) / self.state_std
+
+    def loss(self, x: torch.Tensor, window: torch.Tensor, horizon: int | None = None) -> torch.Tensor:
+        """Squared error, in units of each state's std, of the first `horizon` predicted steps (all D
+        by default) against the true s_{t-D+1}, ... (`window`: s_{t-D+1..t}, (..., D*S))."""
+        steps = self.delay if horizon is None else horizon
+        targets = window.reshape(*window.shape[:-1], self.delay, self.state_dim)[..., :steps, :]
+        return (((self.predict(x, steps) - targets) / self.state_std) ** 2).mean()
+
+
+class RolloutBelief(Belief):
+    """A one-step dynamics model rolled forward over the pending actions,
+    s'_{k+1} = s'_k + sigma_delta * f((s'_k - mu) / sigma, a_k), sigma_delta the std of one-step changes.
+
+    Trained on one-step errors (horizon 1) every transition is the first of some row, so it sees all
+    of them at a D-th of the cost of whole windows; a longer horizon trains it against the
+    compounding of its own errors, which is what the policy's s_t suffers, at one more pass (and
+    its backward) per step (results/bench-belief-horizon.md).
+    """
+
+    def __init__(self, state_dim: int, act_dim: int, delay: int, hidden: tuple[int, ...]) -> None:
+        super().__init__(state_dim, delay)
+        self.net = mlp(state_dim + act_dim, state_dim, hidden)
+        self.register_buffer("delta_std", torch.ones(state_dim))
+
+    def _fit_steps(self, path: torch.Tensor, floor: float) -> None:
+        self.delta_std.copy_((path[:, 1:] - path[:, :-1]).reshape(-1, self.state_dim).std(0).clamp_min(floor))
 
     def step(self, state: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         """The predicted next state (any leading shape)."""
         return state + self.delta_std * self.net(torch.cat([self.normalise(state), action], -1))
 
-    def rollout(self, x: torch.Tensor) -> torch.Tensor:
-        """Predicted s_{t-D+1}, ..., s_t, shape (..., D, S): the model applied D times to its own output."""
+    def predict(self, x: torch.Tensor, steps: int | None = None) -> torch.Tensor:
+        """The model applied `steps` times to its own output."""
         state, actions = split_augmented(x, self.state_dim, self.delay)
         predicted = []
-        for k in range(self.delay):
+        for k in range(self.delay if steps is None else steps):
             state = self.step(state, actions[..., k, :])
             predicted.append(state)
         return torch.stack(predicted, -2)
 
-    def loss(self, x: torch.Tensor, window: torch.Tensor, horizon: int = 1) -> torch.Tensor:
-        """Squared error, in units of each state's std, of the model rolled `horizon` steps from
-        s_{t-D} over x's actions, against the true s_{t-D+1}, ... (`window`: s_{t-D+1..t}, (..., D*S)).
-        Horizon 1 trains on one-step errors: every transition is the first of some row, so it sees
-        all of them at a D-th of the cost of whole windows. A longer horizon trains the model against
-        the compounding of its own errors, which is what the policy's s_t suffers, at one more pass
-        (and its backward) per step."""
+
+class DirectBelief(Belief):
+    """One MLP predicting the whole window at once from x_t, s_{t-D+k} = s_{t-D} + sigma_k * f(x_t)_k,
+    sigma_k the std of the true k-step changes: no model is applied to its own output, so no error
+    compounds over the D steps (the simulator is deterministic: s_t is a function of x_t)."""
+
+    def __init__(self, state_dim: int, act_dim: int, delay: int, hidden: tuple[int, ...]) -> None:
+        super().__init__(state_dim, delay)
+        self.net = mlp(state_dim + delay * act_dim, delay * state_dim, hidden)
+        self.register_buffer("offset_std", torch.ones(delay, state_dim))
+
+    def _fit_steps(self, path: torch.Tensor, floor: float) -> None:
+        self.offset_std.copy_((path[:, 1:] - path[:, :1]).std(0).clamp_min(floor))
+
+    def predict(self, x: torch.Tensor, steps: int | None = None) -> torch.Tensor:
         state, actions = split_augmented(x, self.state_dim, self.delay)
-        targets = window.reshape(*window.shape[:-1], self.delay, self.state_dim)
-        error = torch.zeros(())
-        for k in range(horizon):
-            state = self.step(state, actions[..., k, :])
-            error = error + (((state - targets[..., k, :]) / self.state_std) ** 2).mean()
-        return error / horizon
+        flat = torch.cat([self.normalise(state), actions.flatten(-2)], -1)
+        offsets = self.net(flat).unflatten(-1, (self.delay, self.state_dim)) * self.offset_std
+        return (state[..., None, :] + offsets)[..., : self.delay if steps is None else steps, :]
+
+
+BELIEFS: dict[str, type[Belief]] = {"rollout": RolloutBelief, "direct": DirectBelief}  # by spec name
 
 
 class BeliefActor(SquashedGaussianActor):
@@ -181,13 +211,14 @@ class BeliefActor(SquashedGaussianActor):
         belief_hidden: tuple[int, ...],
         action_low: torch.Tensor,
         action_high: torch.Tensor,
+        belief: str = "rollout",
     ) -> None:
         super().__init__(obs_dim + state_dim, act_dim, hidden, action_low, action_high)
-        self.belief = RolloutBelief(state_dim, act_dim, delay, belief_hidden)
+        self.belief = BELIEFS[belief](state_dim, act_dim, delay, belief_hidden)
 
     def features_given(self, obs: torch.Tensor, belief: torch.Tensor) -> torch.Tensor:
         """The last hidden layer given the belief's predicted s_t (so training computes it once)."""
         return self.trunk[:-1](torch.cat([obs, self.belief.normalise(belief.detach())], -1))
 
     def features(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.features_given(obs, self.belief.rollout(obs)[..., -1, :])
+        return self.features_given(obs, self.belief.predict(obs)[..., -1, :])

@@ -21,7 +21,7 @@ from safetensors.torch import load_file, save_file
 
 from idrl.delay import ObservationMode, check_delay, parse_pre_actions
 from idrl.errors import IdrlError
-from idrl.nets import BeliefActor, SquashedGaussianActor
+from idrl.nets import BELIEFS, BeliefActor, SquashedGaussianActor
 
 POLICY_FORMAT_VERSION = 1
 SPEC_FILE = "policy.json"
@@ -89,7 +89,8 @@ class PolicySpec:
     obs_std: tuple[float, ...] | None = None
     obs_clip: float = 10.0
     # A belief the actor computes from its augmented input (`idrl.nets.BeliefActor`): "rollout",
-    # a one-step dynamics model of `belief_hidden` rolled over the pending actions; None: plain actor.
+    # a one-step dynamics model of `belief_hidden` rolled over the pending actions, or "direct", one
+    # MLP of `belief_hidden` predicting the window at once (`idrl.nets.BELIEFS`); None: plain actor.
     belief: str | None = None
     belief_hidden: tuple[int, ...] = ()
 
@@ -131,11 +132,25 @@ class ActorPolicy:
             return ActorPolicy(
                 spec, SquashedGaussianActor(spec.obs_dim, spec.act_dim, spec.hidden, low, high)
             )
-        if spec.belief != "rollout" or spec.observation != ObservationMode.AUGMENTED.value or spec.delay < 1:
-            raise ValueError(f"belief {spec.belief!r} needs 'rollout', augmented observations and a delay")
+        if (
+            spec.belief not in BELIEFS
+            or spec.observation != ObservationMode.AUGMENTED.value
+            or spec.delay < 1
+        ):
+            raise ValueError(
+                f"belief {spec.belief!r} needs one of {', '.join(BELIEFS)}, augmented observations and a delay"
+            )
         state_dim = spec.obs_dim - spec.delay * spec.act_dim
         actor = BeliefActor(
-            spec.obs_dim, state_dim, spec.act_dim, spec.delay, spec.hidden, spec.belief_hidden, low, high
+            spec.obs_dim,
+            state_dim,
+            spec.act_dim,
+            spec.delay,
+            spec.hidden,
+            spec.belief_hidden,
+            low,
+            high,
+            belief=spec.belief,
         )
         return ActorPolicy(spec, actor)
 

@@ -22,7 +22,7 @@ from idrl.experts import zoo
 from idrl.experts.paper import stop_at_target
 from idrl.experts.teacher import TeacherConfig, actor_spec
 from idrl.experts.vdpo import VDPOConfig, gaussian_kl, train_expert, train_vdpo
-from idrl.nets import BeliefActor, RolloutBelief
+from idrl.nets import BeliefActor, DirectBelief, RolloutBelief
 from idrl.policy import ActorPolicy, load_policy, save_policy
 from idrl.train import loop as loop_module
 
@@ -74,14 +74,15 @@ def test_distillation_brings_the_student_to_the_teacher(teacher: Path, tmp_path:
     )
 
 
-def test_the_rollout_belief_learns_the_dynamics_and_ships_inside_the_policy(
-    teacher: Path, tmp_path: Path
+@pytest.mark.parametrize("belief", ["rollout", "direct"])
+def test_an_own_belief_learns_the_dynamics_and_ships_inside_the_policy(
+    teacher: Path, tmp_path: Path, belief: str
 ) -> None:
-    train_vdpo(tiny(teacher, 1200, delay=3, belief="rollout"), tmp_path / "run", progress=False)
+    train_vdpo(tiny(teacher, 1200, delay=3, belief=belief), tmp_path / "run", progress=False)
     kls, mses = metric(tmp_path / "run", "train/kl"), metric(tmp_path / "run", "train/belief_mse")
     assert kls[-1] < kls[0] / 3 and mses[-1] < mses[0] / 3
     student = load_policy(tmp_path / "run" / "policy")
-    assert isinstance(student.actor, BeliefActor) and student.spec.belief == "rollout"
+    assert isinstance(student.actor, BeliefActor) and student.spec.belief == belief
     # the exported belief predicts Pendulum's s_t from x_t far better than "nothing moved" does
     env = ObservationDelay(gym.make("Pendulum-v1"), delay=3, observation="augmented")
     x, info = env.reset(seed=5)
@@ -92,7 +93,7 @@ def test_the_rollout_belief_learns_the_dynamics_and_ships_inside_the_policy(
         states.append(info["state"])
     x, s = torch.as_tensor(np.array(xs)), torch.as_tensor(np.array(states))
     with torch.no_grad():
-        predicted = student.actor.belief.rollout(x)[:, -1]
+        predicted = student.actor.belief.predict(x)[:, -1]
     assert ((predicted - s) ** 2).mean() < ((x[:, :3] - s) ** 2).mean() / 2
 
 
@@ -101,15 +102,17 @@ def test_the_belief_horizon_trains_on_that_many_steps_of_the_rollout(teacher: Pa
     belief = RolloutBelief(state_dim=3, act_dim=1, delay=4, hidden=(16,))
     x, window = torch.randn(8, 3 + 4), torch.randn(8, 4 * 3)
     with torch.no_grad():
-        errors = ((belief.rollout(x) - window.view(8, 4, 3)) ** 2).mean((0, 2))  # the scales are 1 here
+        errors = ((belief.predict(x) - window.view(8, 4, 3)) ** 2).mean((0, 2))  # the scales are 1 here
         for horizon in (1, 2, 4):
             torch.testing.assert_close(belief.loss(x, window, horizon), errors[:horizon].mean())
     with pytest.raises(IdrlError, match=r"--belief-horizon must lie in 1\.\.2"):
         train_vdpo(
             replace(tiny(teacher, 400, belief="rollout"), belief_horizon=3), tmp_path / "x", progress=False
         )
-    with pytest.raises(IdrlError, match="applies to the rollout belief only"):
-        train_vdpo(replace(tiny(teacher, 400), belief_horizon=2), tmp_path / "x", progress=False)
+    for belief in ("head", "direct"):
+        with pytest.raises(IdrlError, match="applies to the rollout belief only"):
+            config = replace(tiny(teacher, 400, belief=belief), belief_horizon=2)
+            train_vdpo(config, tmp_path / "x", progress=False)
     config = replace(tiny(teacher, 400, belief="rollout"), belief_horizon=2)
     assert "--belief rollout --belief-horizon 2" in zoo.train_command(json.loads(json.dumps(asdict(config))))
     shutil.copytree(teacher.parent, tmp_path / "runs" / "pendulum-v1" / "teacher-s0")  # finished: not trained
@@ -117,7 +120,25 @@ def test_the_belief_horizon_trains_on_that_many_steps_of_the_rollout(teacher: Pa
     assert run_dir.name == "vdpo-rollout-h2-d2-s0"
 
 
-@pytest.mark.parametrize("belief", ["head", "rollout"])
+def test_the_direct_belief_predicts_offsets_from_the_delayed_state_and_trains_on_the_window() -> None:
+    torch.manual_seed(0)
+    belief = DirectBelief(state_dim=3, act_dim=1, delay=4, hidden=(16,))
+    x, window = torch.randn(64, 3 + 4), torch.randn(64, 4 * 3)
+    belief.fit_scale(x, window)
+    path = torch.cat([x[:, None, :3], window.view(64, 4, 3)], 1)
+    torch.testing.assert_close(belief.offset_std, (path[:, 1:] - path[:, :1]).std(0))
+    with torch.no_grad():
+        predicted = belief.predict(x)
+        assert predicted.shape == (64, 4, 3)
+        error = (((predicted - window.view(64, 4, 3)) / belief.state_std) ** 2).mean()
+        torch.testing.assert_close(belief.loss(x, window), error)  # every step of the window
+        torch.testing.assert_close(belief.predict(x, 2), predicted[:, :2])
+        torch.nn.init.zeros_(belief.net[-1].weight)
+        torch.nn.init.zeros_(belief.net[-1].bias)
+        assert torch.equal(belief.predict(x), x[:, None, :3].expand(64, 4, 3))  # no offset: s_{t-D}
+
+
+@pytest.mark.parametrize("belief", ["head", "rollout", "direct"])
 def test_resume_repeats_the_run_exactly(teacher: Path, tmp_path: Path, belief: str) -> None:
     train_vdpo(tiny(teacher, 800, belief=belief), tmp_path / "straight", progress=False)
     train_vdpo(tiny(teacher, 400, belief=belief), tmp_path / "resumed", progress=False)

@@ -9,14 +9,16 @@ This implementation, and where it departs from the reference code (see docs/expe
 
 * the reference policy is the shipped SAC teacher, trained once per task and shared by all delays,
   so a delayed expert costs a distillation, not a new RL run;
-* the belief is not the reference's 3-layer transformer but one of two lighter models
+* the belief is not the reference's 3-layer transformer but one of three lighter models
   (`VDPOConfig.belief`): ``head``, an MLP head on the policy's trunk predicting s_{t-D+1}, ..., s_t
   (MSE), trained jointly with the policy on KL + belief loss (enough for InvertedPendulum and
-  Hopper); or ``rollout``, a one-step dynamics model rolled over the pending actions
+  Hopper); ``rollout``, a one-step dynamics model rolled over the pending actions
   (`idrl.nets.RolloutBelief`, trained on its errors over the first `belief_horizon` steps of
   the window, one by default: results/bench-belief-horizon.md weighs the cost of longer horizons
-  against their error), whose predicted s_t the actor sees
-  beside x_t and which, as the reference's transformer, only its own loss trains;
+  against their error); or ``direct``, one MLP predicting the whole window from x_t
+  (`idrl.nets.DirectBelief`, trained on all D steps, nothing compounds). The last two are part of
+  the exported actor: it sees their predicted s_t beside x_t, and, as the reference's transformer,
+  only their own loss trains them;
 * the policy loss is the closed-form KL(pi_D(.|x_t) || pi_teacher(.|s_t)) between the pre-tanh
   Gaussians, as in the reference: every `update_every` environment steps, `updates` gradient steps
   on replayed data collected by the delayed policy itself (sampled actions);
@@ -60,11 +62,11 @@ class VDPOConfig:
     batch_size: int = 256
     update_every: int = 1_000
     updates: int = 1_000
-    belief: str = "head"  # "head" or "rollout" (see the module docstring)
-    belief_hidden: tuple[int, ...] = (256, 256)  # the rollout model's layers
+    belief: str = "head"  # "head", "rollout" or "direct" (see the module docstring)
+    belief_hidden: tuple[int, ...] = (256, 256)  # the rollout or direct model's layers
     belief_horizon: int = 1  # the rollout steps its loss trains on (1: one-step errors; up to D)
     belief_weight: float = 1.0
-    belief_scale_rows: int = 20_000  # rows drawn to set the rollout model's scales each round
+    belief_scale_rows: int = 20_000  # rows drawn to set the rollout or direct model's scales each round
     eval_every: int = 10_000
     eval_episodes: int = 10
     checkpoint_every: int = 20_000
@@ -86,7 +88,7 @@ class VDPOAgent:
     def __init__(self, config: VDPOConfig, teacher: ActorPolicy, spec: PolicySpec, obs_dim: int) -> None:
         self.config, self.teacher, self.spec, self.obs_dim = config, teacher.actor, spec, obs_dim
         self.actor = ActorPolicy.build(spec).actor.train()
-        # the head belief is a training aid only; the rollout belief is part of the exported actor
+        # the head belief is a training aid only; the rollout and direct beliefs are part of the exported actor
         self.belief_head = (
             nn.Linear(config.hidden[-1], max(config.delay, 1) * obs_dim) if config.belief == "head" else None
         )
@@ -127,9 +129,10 @@ class VDPOAgent:
                 mean_t, log_std_t = self.teacher.distribution_params(true_state)
             if self.belief_head is None:
                 with torch.no_grad():
-                    predicted = self.actor.belief.rollout(x)[:, -1]  # s_t as the policy will see it
+                    predicted = self.actor.belief.predict(x)[:, -1]  # s_t as the policy will see it
                 features = self.actor.features_given(x, predicted)
-                belief = self.actor.belief.loss(x, target, cfg.belief_horizon)
+                horizon = cfg.belief_horizon if cfg.belief == "rollout" else None  # direct: the window
+                belief = self.actor.belief.loss(x, target, horizon)
             else:
                 features = self.actor.features(x)
                 belief = ((self.belief_head(features) - target) ** 2).mean()
@@ -140,7 +143,7 @@ class VDPOAgent:
         return {"kl": kl.item(), "belief_mse": belief.item()}
 
     def _set_belief_scale(self, rng: np.random.Generator) -> None:
-        """The rollout model's scales from a sample of the data so far (it grows as the policy improves)."""
+        """The belief model's scales from a sample of the data so far (it grows as the policy improves)."""
         idx = rng.integers(0, self.size, size=min(self.size, self.config.belief_scale_rows))
         self.actor.belief.fit_scale(torch.from_numpy(self.x[idx]), torch.from_numpy(self.targets[idx]))
 
@@ -168,13 +171,13 @@ class VDPOAgent:
 def vdpo_loop(config: VDPOConfig) -> LoopConfig:
     """The distillation's loop in the delayed environment (`IdrlError` on a bad budget or period)."""
     check_delay(config.delay)
-    if config.belief not in ("head", "rollout"):
-        raise IdrlError(f"unknown belief {config.belief!r}; choose head or rollout")
-    if config.belief == "rollout" and config.delay < 1:
-        raise IdrlError("the rollout belief needs a delay of at least 1")
+    if config.belief not in ("head", "rollout", "direct"):
+        raise IdrlError(f"unknown belief {config.belief!r}; choose head, rollout or direct")
+    if config.belief != "head" and config.delay < 1:
+        raise IdrlError(f"the {config.belief} belief needs a delay of at least 1")
     if config.belief == "rollout" and not 1 <= config.belief_horizon <= config.delay:
         raise IdrlError(f"--belief-horizon must lie in 1..{config.delay} (the delay)")
-    if config.belief == "head" and config.belief_horizon != 1:
+    if config.belief != "rollout" and config.belief_horizon != 1:
         raise IdrlError("--belief-horizon applies to the rollout belief only: add --belief rollout")
     return LoopConfig(
         env_id=config.env_id, delay=config.delay, observation="augmented", pre_actions="zeros", steps=config.steps,
@@ -197,10 +200,10 @@ def train_vdpo(config: VDPOConfig, run_dir: Path, resume: bool = False, progress
     space = augmented_space(observation_space, action_space, config.delay)
     obs_dim, low, high = observation_space.shape[0], action_space.low, action_space.high
     act_dim = action_space.shape[0]
-    rollout = config.belief == "rollout"
+    own = config.belief != "head"  # a belief of the actor's own, exported with it
     spec = actor_spec(
         "vdpo", config.env_id, config.delay, "augmented", space.shape[0], act_dim, config.hidden, low, high,
-        belief="rollout" if rollout else None, belief_hidden=config.belief_hidden if rollout else (),
+        belief=config.belief if own else None, belief_hidden=config.belief_hidden if own else (),
     )  # fmt: skip
     agent = VDPOAgent(config, teacher, spec, obs_dim)
     return run_loop(agent, loop, run_dir, resume, progress, desc=f"vdpo {config.env_id} D={config.delay}")
