@@ -1,0 +1,121 @@
+"""Is a VDPO expert held back by its belief or by its distillation? Returns that tell them apart.
+
+A VDPO expert with its own belief (rollout or direct) acts on x_t and its belief's predicted s_t.
+This evaluates, in the delayed environment, on the report seed set (never used for selection):
+
+* the expert itself (its policy folder);
+* the teacher acting on the expert's predicted s_t: what a perfect distillation of the teacher
+  onto that belief would reach, so the belief's own ceiling;
+* the teacher on the true s_t, read from the simulator: the ceiling of any delayed policy.
+
+If the second is far above the first, the distillation is the bottleneck; if it is near the first,
+a better belief is needed. Each policy is timed too.
+
+    python bench/belief_return.py --policy runs/experts/halfcheetah-v4/vdpo-rollout-d10-s0/best \\
+        --out results/bench-belief-return.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument(
+        "--policy", type=Path, nargs="+", required=True, help="VDPO policy folders with a belief"
+    )
+    parser.add_argument("--episodes", type=int, default=20)
+    parser.add_argument("--out", type=Path, default=Path("results/bench-belief-return.json"))
+    args = parser.parse_args()
+
+    import torch
+
+    from idrl.delay import ObservationMode
+    from idrl.envs import make_env
+    from idrl.experts.zoo import REPORT_SEED
+    from idrl.policy import ActorPolicy, load_policy
+    from idrl.provenance import bench_header, bench_record, git_commit
+    from idrl.train.evaluate import EVAL_SEED_BASE, evaluate
+
+    torch.set_num_threads(1)
+    commit = git_commit()
+
+    class TeacherOnBelief:
+        """The teacher's mean action at the expert's predicted s_t."""
+
+        observation = ObservationMode.AUGMENTED
+        checkpoint_hash = None
+
+        def __init__(self, expert: ActorPolicy, teacher: ActorPolicy) -> None:
+            self.expert, self.teacher, self.name = expert, teacher, "teacher-on-belief"
+
+        @torch.no_grad()
+        def act(self, obs: np.ndarray, rngs: Sequence[np.random.Generator] = ()) -> np.ndarray:
+            predicted = self.expert.actor.belief.predict(torch.as_tensor(obs, dtype=torch.float32))
+            return self.teacher.actor.mean_action(predicted[..., -1, :]).numpy().astype(np.float32)
+
+    def teacher_on_truth(teacher: ActorPolicy, env_id: str, delay: int) -> list[float]:
+        """Episodes of the teacher acting on the true state the delayed environment reports."""
+        returns = []
+        for i in range(args.episodes):
+            env = make_env(env_id, delay, observation="augmented")
+            _, info = env.reset(seed=EVAL_SEED_BASE + REPORT_SEED * 10_000 + i)
+            done, ret = False, 0.0
+            while not done:
+                action = teacher.act(info["state"][None])[0]
+                _, reward, terminated, truncated, info = env.step(action)
+                ret, done = ret + float(reward), terminated or truncated
+            returns.append(ret)
+            env.close()
+        return returns
+
+    rows = []
+    for folder in args.policy:
+        expert = load_policy(folder)
+        if expert.spec.belief is None:
+            raise SystemExit(f"{folder}: this policy has no belief of its own (head belief or none)")
+        config = json.loads((folder.parent / "config.json").read_text())
+        teacher = load_policy(config["teacher"])
+        env_id, delay = expert.spec.env_id, expert.spec.delay
+        row = {"policy": str(folder), "env_id": env_id, "delay": delay, "belief": expert.spec.belief}
+        for name, policy in (("expert", expert), ("teacher_on_belief", TeacherOnBelief(expert, teacher))):
+            result = evaluate(policy, env_id, delay, args.episodes, REPORT_SEED)
+            row[name] = {"mean": result.mean, "std": result.std}
+        truth = teacher_on_truth(teacher, env_id, delay)
+        row["teacher_on_truth"] = {"mean": float(np.mean(truth)), "std": float(np.std(truth))}
+        print(row)
+        rows.append(row)
+
+    result = {**bench_record("belief-return", commit, 1), "episodes": args.episodes,
+              "seed_set": REPORT_SEED, "rows": rows}  # fmt: skip
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    lines = [
+        *bench_header("A VDPO expert's belief: its ceiling in return", result),
+        f"Returns over {args.episodes} deterministic episodes in the delayed environment, report seed set "
+        f"{REPORT_SEED} (mean +- std). Teacher on the belief: the teacher's action at the expert's "
+        "predicted s_t; teacher on the truth: at the true s_t.",
+        "",
+        "| task | delay | belief | policy | expert | teacher on the belief | teacher on the truth |",
+        "|---|---:|---|---|---:|---:|---:|",
+    ]
+    for r in rows:
+        cells = [
+            f"{r[k]['mean']:.2f} +- {r[k]['std']:.2f}"
+            for k in ("expert", "teacher_on_belief", "teacher_on_truth")
+        ]
+        lines.append(
+            f"| {r['env_id']} | {r['delay']} | {r['belief']} | `{r['policy']}` | " + " | ".join(cells) + " |"
+        )
+    args.out.with_suffix(".md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
