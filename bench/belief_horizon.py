@@ -123,7 +123,7 @@ def main() -> None:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
     lines = [
-        *bench_header("The rollout belief: its loss horizon and its width", result),
+        *bench_header(f"Belief models ({', '.join(args.kinds)}): loss horizon and width", result),
         f"{config.env_id}, delay {delay}: rows of `{args.checkpoint}` (step {state['step']}), the last "
         f"{args.test_rows} held out; fresh models trained {args.steps} steps (batch {config.batch_size}, "
         f"lr {config.lr}) on the same batches of the other {len(train_x)} rows.",
