@@ -16,7 +16,8 @@ This implementation, and where it departs from the reference code (see docs/expe
   (`idrl.nets.RolloutBelief`, trained on its errors over the first `belief_horizon` steps of
   the window, one by default: results/bench-belief-horizon.md weighs the cost of longer horizons
   against their error); or ``direct``, one MLP predicting the whole window from x_t
-  (`idrl.nets.DirectBelief`, trained on all D steps, nothing compounds). The last two are part of
+  (`idrl.nets.DirectBelief`, trained on all D steps, nothing compounds; results/bench-belief-direct.md
+  measures it against the rollout model on HalfCheetah D=10). The last two are part of
   the exported actor: it sees their predicted s_t beside x_t, and, as the reference's transformer,
   only their own loss trains them;
 * the policy loss is the closed-form KL(pi_D(.|x_t) || pi_teacher(.|s_t)) between the pre-tanh

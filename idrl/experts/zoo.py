@@ -379,6 +379,9 @@ def report(
         "depart from the reference VDPO code: see the docstring of `idrl/experts/vdpo.py`. A run trained",
         "with `--stop-at` ended at the first evaluation whose validation return reached its target (its",
         "card's `vdpo.config.stop_at`): the return above, on other seeds, can fall short of it.",
+        "What holds the long delays back: results/bench-belief-return.md sets each expert beside the",
+        "teacher acting on that expert's predicted s_t (the belief's ceiling), and",
+        "results/bench-belief-direct.md compares belief models on the same rows.",
         "",
     ]
     shelf = list_teachers(teachers)
