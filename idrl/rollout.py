@@ -1,7 +1,9 @@
 """Rollouts of a policy in the delayed environment, batched over Gymnasium vector environments.
 
 Episode i is reset with seed `seed + i` and draws its random actions from its own generator, and the
-episodes come back in index order, so the collected data does not depend on `num_envs`.
+episodes come back in index order, so a random policy's data does not depend on `num_envs`; a
+network's batched actions round differently with the batch size, which a chaotic task can grow into
+other episodes (docs/datasets.md), so `num_envs` is part of what makes a run repeatable.
 """
 
 from __future__ import annotations
