@@ -77,9 +77,7 @@ def test_expert_report_lists_runs_under_way_with_their_resume_command(tmp_path: 
     train_teacher(tiny(300), run, progress=False)
     (run / "result.json").unlink()  # as if stopped at its last checkpoint
     text = report(runs=tmp_path / "runs").split("## Under way")[1]
-    command = (
-        f"idrl expert teacher --env Pendulum-v1 --seed 0 --eval-every 200 --steps 300 --out {run} --resume"
-    )
+    command = f"idrl expert teacher --env Pendulum-v1 --seed 0 --eval-every 200 --steps 300 --out {run} --resume --ship"
     assert "| Pendulum-v1 | teacher | 300 | 300 | " in text and f"| stopped | `{command}` |" in text
 
 

@@ -319,7 +319,8 @@ def unshipped_runs(filed: Path, zoo: Path | None = None) -> list[dict[str, Any]]
 
 def runs_under_way(runs: Path) -> list[dict[str, Any]]:
     """Teacher and VDPO runs under `runs` that started and have not finished (no result.json): how
-    far each got, its latest validation return, whether a process trains it, and how to resume it."""
+    far each got, its latest validation return, whether a process trains it, and how to resume it
+    (with `--ship`, so that it is shipped or filed once it is done)."""
     from idrl.envs import TASKS
 
     found = []
@@ -330,10 +331,10 @@ def runs_under_way(runs: Path) -> list[dict[str, Any]]:
         env_id, vdpo = config["env_id"], "delay" in config
         budget = config["steps"] or (TASKS[env_id].train_steps if env_id in TASKS else 1_000_000)
         resume = (
-            f"{train_command({**config, 'steps': budget})} --root {runs} --resume"
+            f"{train_command({**config, 'steps': budget})} --root {runs} --resume --ship"
             if vdpo
             else f"idrl expert teacher --env {env_id} --seed {config['seed']} --eval-every {config['eval_every']} "
-            f"--steps {budget} --out {folder} --resume"
+            f"--steps {budget} --out {folder} --resume --ship"
         )
         found.append({
             "env_id": env_id, "run": folder.name if vdpo else "teacher", "step": last_step(folder) or 0,
@@ -430,7 +431,8 @@ def report(
             "## Under way",
             "",
             f"Runs under `{runs}` started and not finished, read from their folders (validation seeds), with",
-            "the command that resumes each from its last checkpoint.",
+            "the command that resumes each from its last checkpoint and, once it is done, ships it (unless",
+            "the shipped one has a validation return as high, or it missed its `--stop-at`) and files it.",
             "",
             "| task | run | steps done | budget | latest validation return | state | resume with |",
             "|---|---|---:|---:|---:|---|---|",
