@@ -382,7 +382,8 @@ def report(
         "card's `vdpo.config.stop_at`): the return above, on other seeds, can fall short of it.",
         "What holds the long delays back: results/bench-belief-return.md sets each expert beside the",
         "teacher acting on that expert's predicted s_t (the belief's ceiling), and",
-        "results/bench-belief-direct.md compares belief models on the same rows.",
+        "results/bench-belief-direct.md compares belief models and results/bench-student-capacity.md",
+        "students of other widths on the same rows.",
         "",
     ]
     shelf = list_teachers(teachers)
