@@ -383,7 +383,9 @@ def report(
         "What holds the long delays back: results/bench-belief-return.md sets each expert beside the",
         "teacher acting on that expert's predicted s_t (the belief's ceiling), and",
         "results/bench-belief-direct.md compares belief models and results/bench-student-capacity.md",
-        "students of other widths on the same rows.",
+        "students of other widths on the same rows. On a chaotic task one fall moves a 20-episode figure",
+        "a lot, and rounding alone can decide it: results/bench-batch-rounding.md evaluates the Walker2d-v4",
+        "teacher over the same episodes one environment at a time and 20 together.",
         "",
     ]
     shelf = list_teachers(teachers)
