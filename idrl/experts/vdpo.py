@@ -43,6 +43,7 @@ from idrl.envs import task_spaces
 from idrl.errors import IdrlError
 from idrl.experts.teacher import TeacherConfig, actor_spec, teacher_loop, train_teacher
 from idrl.experts.zoo import restore_teacher
+from idrl.nets import BELIEFS
 from idrl.policy import ActorPolicy, PolicySpec, load_policy
 from idrl.threads import check_threads
 from idrl.train.loop import EnvStep, LoopConfig, prepare_run_dir, run_loop
@@ -172,8 +173,8 @@ class VDPOAgent:
 def vdpo_loop(config: VDPOConfig) -> LoopConfig:
     """The distillation's loop in the delayed environment (`IdrlError` on a bad budget or period)."""
     check_delay(config.delay)
-    if config.belief not in ("head", "rollout", "direct"):
-        raise IdrlError(f"unknown belief {config.belief!r}; choose head, rollout or direct")
+    if config.belief != "head" and config.belief not in BELIEFS:
+        raise IdrlError(f"unknown belief {config.belief!r}; choose head, {', '.join(BELIEFS)}")
     if config.belief != "head" and config.delay < 1:
         raise IdrlError(f"the {config.belief} belief needs a delay of at least 1")
     if config.belief == "rollout" and not 1 <= config.belief_horizon <= config.delay:
