@@ -49,26 +49,19 @@ def main() -> None:
 
     import numpy as np
     import torch
+    from vdpo_rows import load_rows
 
-    from idrl.experts.vdpo import VDPOConfig, gaussian_kl
+    from idrl.experts.vdpo import gaussian_kl
     from idrl.nets import BELIEFS, Belief, RolloutBelief
-    from idrl.policy import load_policy
     from idrl.provenance import bench_header, bench_record, git_commit
     from idrl.train.updates import gradient_step
 
     torch.set_num_threads(1)
     commit = git_commit()
-    saved = json.loads((args.checkpoint.parent / "config.json").read_text())
-    config = VDPOConfig(
-        **{**saved, "hidden": tuple(saved["hidden"]), "belief_hidden": tuple(saved["belief_hidden"])}
-    )
-    state = torch.load(args.checkpoint, map_location="cpu", weights_only=False)
-    x, window = state["x"].float(), state["targets"].float()
-    teacher = load_policy(config.teacher).actor
-    obs_dim, delay = window.shape[1] // config.delay, config.delay
-    act_dim = teacher.action_scale.shape[-1]
-    train_x, train_w = x[: -args.test_rows], window[: -args.test_rows]
-    test_x, test_w = x[-args.test_rows :], window[-args.test_rows :]
+    data = load_rows(args.checkpoint, args.test_rows)
+    config, state, teacher, obs_dim = data.config, data.state, data.teacher, data.obs_dim
+    train_x, train_w, test_x, test_w = data.train_x, data.train_w, data.test_x, data.test_w
+    delay, act_dim = config.delay, teacher.action_scale.shape[-1]
 
     def measure(belief: Belief) -> dict[str, object]:
         with torch.no_grad():

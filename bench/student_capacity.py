@@ -34,6 +34,7 @@ def main() -> None:
 
     import numpy as np
     import torch
+    from vdpo_rows import load_rows
 
     from idrl.experts.vdpo import gaussian_kl
     from idrl.policy import ActorPolicy, load_policy
@@ -43,17 +44,13 @@ def main() -> None:
     torch.set_num_threads(1)
     commit = git_commit()
     run_dir = args.checkpoint.parent
-    config = json.loads((run_dir / "config.json").read_text())
     own = load_policy(run_dir / "best")  # its spec; the weights come from the checkpoint
     if own.spec.belief is None:
         raise SystemExit(f"{run_dir}: this run has no belief of its own (head belief)")
-    state = torch.load(args.checkpoint, map_location="cpu", weights_only=False)
+    data = load_rows(args.checkpoint, args.test_rows)
+    config, state, teacher, obs_dim = data.config, data.state, data.teacher, data.obs_dim
+    train_x, train_w, test_x, test_w = data.train_x, data.train_w, data.test_x, data.test_w
     own.actor.load_state_dict(state["actor"])  # the run's student and belief at its checkpoint
-    x, window = state["x"].float(), state["targets"].float()
-    teacher = load_policy(config["teacher"]).actor
-    obs_dim = window.shape[1] // config["delay"]
-    train_x, train_w = x[: -args.test_rows], window[: -args.test_rows]
-    test_x, test_w = x[-args.test_rows :], window[-args.test_rows :]
     with torch.no_grad():  # the frozen belief's s_t and the teacher's target, once for all students
         predict = own.actor.belief.predict
         train_p = torch.cat([predict(c)[:, -1] for c in train_x.split(50_000)])
@@ -74,11 +71,11 @@ def main() -> None:
         student = ActorPolicy.build(spec).actor.train()
         student.belief.load_state_dict(own.actor.belief.state_dict())
         params = [p for name, p in student.named_parameters() if not name.startswith("belief.")]
-        opt = torch.optim.Adam(params, lr=config["lr"], fused=True)
+        opt = torch.optim.Adam(params, lr=config.lr, fused=True)
         rng = np.random.default_rng(1)  # the same batches for every student
         start = time.perf_counter()
         for _ in range(args.steps):
-            idx = torch.from_numpy(rng.integers(0, len(train_x), size=config["batch_size"]))
+            idx = torch.from_numpy(rng.integers(0, len(train_x), size=config.batch_size))
             mean, log_std = student.head(student.features_given(train_x[idx], train_p[idx]))
             kl = gaussian_kl(mean, log_std, train_t[0][idx], train_t[1][idx]).mean()
             gradient_step(opt, kl)
@@ -88,16 +85,16 @@ def main() -> None:
         print(rows[-1])
 
     result = {**bench_record("student-capacity", commit, 1), "checkpoint": str(args.checkpoint),
-              "checkpoint_step": state["step"], "env_id": config["env_id"], "delay": config["delay"],
-              "steps": args.steps, "batch_size": config["batch_size"], "lr": config["lr"],
+              "checkpoint_step": state["step"], "env_id": config.env_id, "delay": config.delay,
+              "steps": args.steps, "batch_size": config.batch_size, "lr": config.lr,
               "test_rows": args.test_rows, "train_rows": len(train_x), "rows": rows}  # fmt: skip
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
     lines = [
         *bench_header("Delayed students of other widths, distilled offline", result),
-        f"{config['env_id']}, delay {config['delay']}: rows of `{args.checkpoint}` (step {state['step']}), the "
-        f"last {args.test_rows} held out; fresh students trained {args.steps} steps (batch {config['batch_size']}, "
-        f"lr {config['lr']}) on the same batches of the other {len(train_x)} rows, with the run's belief frozen.",
+        f"{config.env_id}, delay {config.delay}: rows of `{args.checkpoint}` (step {state['step']}), the "
+        f"last {args.test_rows} held out; fresh students trained {args.steps} steps (batch {config.batch_size}, "
+        f"lr {config.lr}) on the same batches of the other {len(train_x)} rows, with the run's belief frozen.",
         "KL: KL(student(x_t, predicted s_t) || teacher(true s_t)), mean over held-out rows (what VDPO minimises).",
         "",
         "| student | ms per step | held-out KL |",
