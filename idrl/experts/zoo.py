@@ -365,24 +365,28 @@ def report(
         "in QingyuanWuNothing/VDPO's VDPO.py) resets every evaluation episode with the run's one seed, so its",
         "10 episodes start from one initial state (after one random first action). Ours start from 20.",
         "",
-        "| task | delay | ours: return (mean +- std) | paper VDPO expert | teacher (delay-free) | belief | VDPO steps | wall time (s) | commit |",
-        "|---|---:|---:|---:|---:|---|---:|---:|---|",
+        "| task | delay | ours: return (mean +- std) | paper VDPO expert | teacher (delay-free) | belief | VDPO steps | best validation / --stop-at | wall time (s) | commit |",
+        "|---|---:|---:|---:|---:|---|---:|---:|---:|---|",
     ]
     for e in list_experts(zoo):
         ev, te = e.card["evaluation"], e.card["teacher_evaluation"]
         paper = EXPERT_RETURNS.get((e.env_id, e.delay))
         vdpo = e.card["vdpo"]["result"]
+        target = vdpo.get("stop_at")
+        validation = f"{vdpo['best_validation_return']:.2f} / {'-' if target is None else f'{target:.2f}'}"
         lines.append(
             f"| {e.env_id} | {e.delay} | {ev['return_mean']:.2f} +- {ev['return_std']:.2f} | "
             f"{'-' if paper is None else f'{paper:.2f}'} | {te['return_mean']:.2f} +- {te['return_std']:.2f} | "
-            f"{e.card['vdpo']['config'].get('belief', 'head')} | {vdpo['steps']} | {vdpo['wall_s']:.0f} | `{(e.card['git_commit'] or '-')[:10]}` |"
+            f"{e.card['vdpo']['config'].get('belief', 'head')} | {vdpo['steps']} | {validation} | {vdpo['wall_s']:.0f} | `{(e.card['git_commit'] or '-')[:10]}` |"
         )
     lines += [
         "",
         "Hardware, commands and full configs are in each card. How the experts are built and where they",
         "depart from the reference VDPO code: see the docstring of `idrl/experts/vdpo.py`. A run trained",
         "with `--stop-at` ended at the first evaluation whose validation return reached its target (its",
-        "card's `vdpo.config.stop_at`): the return above, on other seeds, can fall short of it.",
+        "card's `vdpo.config.stop_at`): the return above, on other seeds, can fall short of it. One whose",
+        "best validation return stays under its `--stop-at` ran its whole budget without reaching it and",
+        "was shipped by hand (`idrl expert ship`) as the best expert there is for that delay.",
         "What holds the long delays back: results/bench-belief-return.md sets each expert beside the",
         "teacher acting on that expert's predicted s_t (the belief's ceiling), and",
         "results/bench-belief-direct.md compares belief models and results/bench-student-capacity.md",
