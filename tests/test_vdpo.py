@@ -221,6 +221,7 @@ def test_ship_then_collect_with_the_expert(
         assert zoo.file_run(run, filed) == filed / "pendulum-v1" / run.name
     text = zoo.report(runs=runs, filed=filed)
     assert f"| Pendulum-v1 | 2 | {card['evaluation']['return_mean']:.2f} +- " in text
+    assert f"| {card['vdpo']['result']['best_validation_return']:.2f} / - |" in text  # no --stop-at
     assert (
         "## Trained, not shipped" in text
         and "| Pendulum-v1 | 3 | rollout | 400 | 0 | -812.50 | -813.50 | - |" in text
