@@ -160,9 +160,13 @@ def test_a_target_ends_the_run_at_the_first_evaluation_that_reaches_it(teacher: 
     assert_same_policy(tmp_path / "straight" / "policy", run / "policy")
     assert "stop_at" not in json.loads((tmp_path / "straight" / "result.json").read_text())
     config = json.loads((run / "config.json").read_text())
-    assert zoo.train_command(config) == (
+    line = (
         "idrl expert train --env Pendulum-v1 --delay 2 --steps 1200 --seed 0 --eval-every 400 --stop-at 1.0"
     )
+    assert zoo.train_command(config) == line
+    # a teacher trained on a budget other than the task's is named, so that the line repeats it
+    (teacher.parent / "config.json").write_text(json.dumps({"env_id": "Pendulum-v1", "seed": 0, "steps": 30}))
+    assert zoo.train_command(config) == f"{line} --teacher-steps 30"
 
 
 def test_a_run_resumed_at_its_last_step_keeps_its_figures_and_one_short_of_it_is_refused(

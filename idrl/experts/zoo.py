@@ -179,7 +179,9 @@ def restore_teacher(env_id: str, seed: int, run_dir: Path, teachers: Path | None
 
 def train_command(config: dict[str, Any]) -> str:
     """The `idrl expert train` line that repeats a VDPO run from its saved config (what it departs
-    from the defaults in, beside task, delay, steps and seed)."""
+    from the defaults in, beside task, delay, steps and seed), with `--teacher-steps` when its
+    teacher's run (beside it, if there) had a budget other than the task's."""
+    from idrl.experts.teacher import TeacherConfig
     from idrl.experts.vdpo import VDPOConfig  # here: vdpo imports this module
 
     parts = [f"idrl expert train --env {config['env_id']} --delay {config['delay']}",
@@ -188,6 +190,11 @@ def train_command(config: dict[str, Any]) -> str:
         default = getattr(VDPOConfig, key)
         if config.get(key, default) != default:
             parts.append(f"--{key.replace('_', '-')} {config[key]}")
+    teacher_config = Path(config.get("teacher") or "").parent / "config.json"
+    if config.get("teacher") and teacher_config.exists():
+        steps = json.loads(teacher_config.read_text()).get("steps")
+        if steps is not None and steps != TeacherConfig(env_id=config["env_id"]).total_steps:
+            parts.append(f"--teacher-steps {steps}")
     return " ".join(parts)
 
 
