@@ -624,7 +624,7 @@ def main(argv: list[str] | None = None) -> int:
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def datasets_make(dataset_id: str, root: str | None, force: bool, record: bool, quiet: bool) -> None:
     """Regenerate a standard dataset from the shipped expert and compare it with the manifest."""
-    from idrl.data.manifest import make
+    from idrl.data.manifest import find_entry, make, version_differences
 
     path, checksum, matches = make(dataset_id, root, force, record, progress=not quiet)
     verdict = {
@@ -634,8 +634,13 @@ def datasets_make(dataset_id: str, root: str | None, force: bool, record: bool, 
     }
     click.echo(f"wrote {path}\n{checksum}: {verdict[matches]}")
     if matches is False:
+        differences = version_differences(find_entry(dataset_id))
         raise IdrlError(
-            f"{dataset_id} differs from the manifest's checksum: compare software versions with `idrl datasets show`"
+            f"{dataset_id} differs from the manifest's checksum; it was made with {', '.join(differences)}: "
+            "install those versions to reproduce it bit for bit"
+            if differences
+            else f"{dataset_id} differs from the manifest's checksum on the same software versions: "
+            "please report it (`idrl datasets show` lists what was recorded)"
         )
 
 

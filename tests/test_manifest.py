@@ -8,7 +8,14 @@ from pathlib import Path
 
 import pytest
 
-from idrl.data.manifest import ManifestEntry, make, read_manifest, standard_status, write_manifest
+from idrl.data.manifest import (
+    ManifestEntry,
+    make,
+    read_manifest,
+    standard_status,
+    version_differences,
+    write_manifest,
+)
 from idrl.errors import IdrlError
 
 
@@ -23,6 +30,11 @@ def test_make_records_then_reproduces_the_checksum(tmp_path: Path) -> None:
     assert recorded.checksum == first and recorded.software["minari"] and recorded.subsets == {}
     _, second, matches = make(entry.id, str(tmp_path / "b"), manifest=manifest, progress=False)
     assert second == first and matches is True
+    assert version_differences(recorded) == []
+    older = {**recorded.software, "mujoco": "0.0.1"}
+    assert version_differences(replace(recorded, software=older)) == [
+        f"mujoco 0.0.1 (here {recorded.software['mujoco']})"
+    ]
     write_manifest([replace(recorded, checksum="sha256:0")], manifest)
     _, _, matches = make(entry.id, str(tmp_path / "c"), manifest=manifest, progress=False)
     assert matches is False
@@ -64,3 +76,23 @@ def test_a_shipped_expert_gets_its_standard_dataset_entry_once(tmp_path: Path) -
     write_manifest([replace(entry, checksum="sha256:1")], manifest)
     again, added = add_standard("Hopper-v4", 5, manifest)
     assert not added and again.checksum == "sha256:1" and len(read_manifest(manifest)) == 1
+
+
+def test_make_names_the_software_a_differing_dataset_was_made_with(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
+) -> None:
+    from test_collect import refused
+
+    from idrl.data import manifest as manifest_module
+
+    manifest = tmp_path / "manifest.json"
+    entry = ManifestEntry(id="idrl/pendulum-v1-d3-random-v0", env_id="Pendulum-v1", delay=3, episodes=2,
+                          num_envs=2, policy="random", pre_actions="random", checksum="sha256:0",
+                          software={"mujoco": "0.0.1"})  # fmt: skip
+    write_manifest([entry], manifest)
+    monkeypatch.setattr(manifest_module, "MANIFEST", manifest)
+    root = str(tmp_path / "root")
+    line = refused(
+        capsys, "datasets", "make", entry.id, "--root", root, "--quiet", match="made with mujoco 0.0.1"
+    )
+    assert "install those versions" in line

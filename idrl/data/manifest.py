@@ -112,6 +112,17 @@ def find_entry(dataset_id: str, path: Path | None = None) -> ManifestEntry:
     raise IdrlError(f"{dataset_id} is not a standard dataset; the manifest lists: {known}")
 
 
+def version_differences(entry: ManifestEntry) -> list[str]:
+    """The software whose version here differs from the one `entry` was made with, as
+    'NAME MANIFEST (here HERE)': a checksum is reproducible bit for bit only on the same versions."""
+    here = software_versions()
+    return [
+        f"{name} {made} (here {here.get(name, 'absent')})"
+        for name, made in entry.software.items()
+        if here.get(name) != made
+    ]
+
+
 def make(
     dataset_id: str,
     root: str | None = None,
