@@ -640,7 +640,7 @@ def datasets_make(dataset_id: str, root: str | None, force: bool, record: bool, 
             "install those versions to reproduce it bit for bit"
             if differences
             else f"{dataset_id} differs from the manifest's checksum on the same software versions: "
-            "please report it (`idrl datasets show` lists what was recorded)"
+            "please report it (its entry in datasets/manifest.json lists what was recorded)"
         )
 
 
