@@ -626,6 +626,7 @@ def datasets_make(dataset_id: str, root: str | None, force: bool, record: bool, 
     """Regenerate a standard dataset from the shipped expert and compare it with the manifest."""
     from idrl.data.manifest import find_entry, make, version_differences
 
+    entry = find_entry(dataset_id)  # as it was made: --record rewrites its versions
     path, checksum, matches = make(dataset_id, root, force, record, progress=not quiet)
     verdict = {
         None: "no checksum in the manifest yet",
@@ -634,7 +635,7 @@ def datasets_make(dataset_id: str, root: str | None, force: bool, record: bool, 
     }
     click.echo(f"wrote {path}\n{checksum}: {verdict[matches]}")
     if matches is False:
-        differences = version_differences(find_entry(dataset_id))
+        differences = version_differences(entry)
         raise IdrlError(
             f"{dataset_id} differs from the manifest's checksum; it was made with {', '.join(differences)}: "
             "install those versions to reproduce it bit for bit"

@@ -89,10 +89,19 @@ def test_make_names_the_software_a_differing_dataset_was_made_with(
     entry = ManifestEntry(id="idrl/pendulum-v1-d3-random-v0", env_id="Pendulum-v1", delay=3, episodes=2,
                           num_envs=2, policy="random", pre_actions="random", checksum="sha256:0",
                           software={"mujoco": "0.0.1"})  # fmt: skip
-    write_manifest([entry], manifest)
     monkeypatch.setattr(manifest_module, "MANIFEST", manifest)
-    root = str(tmp_path / "root")
-    line = refused(
-        capsys, "datasets", "make", entry.id, "--root", root, "--quiet", match="made with mujoco 0.0.1"
-    )
-    assert "install those versions" in line
+    for extra in ([], ["--record"]):  # --record rewrites the entry: the line names the versions it had
+        write_manifest([entry], manifest)
+        root = str(tmp_path / f"root{len(extra)}")
+        line = refused(
+            capsys,
+            "datasets",
+            "make",
+            entry.id,
+            "--root",
+            root,
+            "--quiet",
+            *extra,
+            match="made with mujoco 0.0.1",
+        )
+        assert "install those versions" in line
