@@ -190,8 +190,8 @@ def train_command(config: dict[str, Any]) -> str:
         default = getattr(VDPOConfig, key)
         if config.get(key, default) != default:
             parts.append(f"--{key.replace('_', '-')} {config[key]}")
-    teacher_config = Path(config.get("teacher") or "").parent / "config.json"
-    if config.get("teacher") and teacher_config.exists():
+    teacher_config = Path(config["teacher"]).parent / "config.json" if config.get("teacher") else None
+    if teacher_config and teacher_config.exists():
         steps = json.loads(teacher_config.read_text()).get("steps")
         if steps is not None and steps != TeacherConfig(env_id=config["env_id"]).total_steps:
             parts.append(f"--teacher-steps {steps}")
@@ -328,7 +328,7 @@ def runs_under_way(runs: Path) -> list[dict[str, Any]]:
     """Teacher and VDPO runs under `runs` that started and have not finished (no result.json): how
     far each got, its latest validation return, whether a process trains it, and how to resume it
     (with `--ship`, so that it is shipped or filed once it is done)."""
-    from idrl.envs import TASKS
+    from idrl.experts.teacher import TeacherConfig
 
     found = []
     for path in sorted([*runs.glob("*/teacher-s*/config.json"), *runs.glob("*/vdpo-*-s*/config.json")]):
@@ -336,7 +336,7 @@ def runs_under_way(runs: Path) -> list[dict[str, Any]]:
         if (folder / "result.json").exists():
             continue
         env_id, vdpo = config["env_id"], "delay" in config
-        budget = config["steps"] or (TASKS[env_id].train_steps if env_id in TASKS else 1_000_000)
+        budget = config["steps"] or TeacherConfig(env_id=env_id).total_steps
         resume = (
             f"{train_command({**config, 'steps': budget})} --root {runs} --resume --ship"
             if vdpo
