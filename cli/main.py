@@ -226,12 +226,16 @@ def expert() -> None:
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--eval-every", type=int, default=10_000, show_default=True)
 @click.option("--checkpoint-every", type=int, default=20_000, show_default=True)
+@click.option(
+    "--state-noise", type=click.FloatRange(min=0), default=0.0, show_default=True,
+    help="Noise on the actor's input, in state stds (the critics see the true state): a teacher robust to a belief's error.",
+)  # fmt: skip
 @threads_option
 @click.option(
     "--out",
     type=click.Path(file_okay=False),
     default=None,
-    help="Run folder [default: runs/experts/<task>/teacher-s<seed>].",
+    help="Run folder [default: runs/experts/<task>/teacher-s<seed>, teacher-noise<x>-s<seed> with --state-noise].",
 )
 @click.option("--resume", is_flag=True, help="Continue the run in --out from its checkpoint.")
 @click.option(
@@ -248,7 +252,7 @@ def expert_teacher(
 
     check_env_id(env_id)
     config = TeacherConfig(env_id=env_id, **options)
-    run_dir = Path(out) if out else Path("runs/experts") / env_id.lower() / f"teacher-s{config.seed}"
+    run_dir = Path(out) if out else Path("runs/experts") / env_id.lower() / config.run_name
     result = train_teacher(config, run_dir, resume=resume, progress=not quiet)
     click.echo(f"teacher {env_id}: validation return {result['final_validation_return']:.1f} -> {run_dir}")
     if ship:
@@ -272,6 +276,10 @@ def expert_teacher(
     "--teacher-steps", type=int, default=None,
     help="Teacher steps, when one is trained [default: the task's budget; a shipped teacher is used if there is one].",
 )  # fmt: skip
+@click.option(
+    "--teacher-noise", type=click.FloatRange(min=0), default=0.0, show_default=True,
+    help="Distil from a teacher trained with this --state-noise (trained here: no shipped teacher has one).",
+)  # fmt: skip
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--eval-every", type=int, default=10_000, show_default=True)
 @click.option(
@@ -288,8 +296,8 @@ def expert_teacher(
 )  # fmt: skip
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def expert_train(
-    env_id: str, delay: int, steps: int, belief: str, belief_horizon: int, teacher_steps: int | None, seed: int,
-    eval_every: int, stop_at: str | None, threads: int, root: str, resume: bool, ship: bool, quiet: bool,
+    env_id: str, delay: int, steps: int, belief: str, belief_horizon: int, teacher_steps: int | None,
+    teacher_noise: float, seed: int, eval_every: int, stop_at: str | None, threads: int, root: str, resume: bool, ship: bool, quiet: bool,
 ) -> None:  # fmt: skip
     """Train the task's teacher (once, shared by all delays) and the VDPO expert for DELAY."""
     from idrl.delay import check_delay
@@ -300,9 +308,8 @@ def expert_train(
 
     check_env_id(env_id)
     check_delay(delay)
-    teacher = TeacherConfig(
-        env_id=env_id, steps=teacher_steps, seed=seed, eval_every=eval_every, threads=threads
-    )
+    teacher = TeacherConfig(env_id=env_id, steps=teacher_steps, seed=seed, eval_every=eval_every,
+                            threads=threads, state_noise=teacher_noise)  # fmt: skip
     config = VDPOConfig(env_id=env_id, delay=delay, teacher="", steps=steps, seed=seed, eval_every=eval_every,
                         threads=threads, belief=belief, belief_horizon=belief_horizon,
                         stop_at=stop_at_target(stop_at, env_id, delay))  # fmt: skip
@@ -328,8 +335,9 @@ def expert_ship(run_dir: str, teacher_dir: str) -> None:
 
     entry = ship(Path(run_dir), Path(teacher_dir))
     _echo_shipped(entry)
-    seed = entry.card["teacher"]["config"].get("seed", 0)
-    if not (shelved_teacher(entry.env_id, seed) / "card.json").exists():
+    teacher = entry.card["teacher"]["config"]
+    shelf = shelved_teacher(entry.env_id, teacher.get("seed", 0), state_noise=teacher.get("state_noise", 0.0))
+    if not (shelf / "card.json").exists():
         click.echo(f"its teacher is not shipped yet: `idrl expert ship-teacher {teacher_dir}` keeps it")
 
 

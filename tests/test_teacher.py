@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -110,3 +111,39 @@ def test_teacher_ship_flag_ships_and_files_the_finished_run(
         and (tmp_path / "teachers" / "pendulum-v1-s0" / "card.json").exists()
     )
     assert (tmp_path / "results" / "experts" / tmp_path.name / "run" / "metrics.jsonl").exists()
+
+
+def test_state_noise_reaches_the_actor_only_and_resumes_exactly(tmp_path: Path) -> None:
+    """With state noise the actor's inputs are the batch's states plus noise of about that many
+    state stds; the critics' stay the true states; a resumed run equals an uninterrupted one."""
+    from idrl.experts import teacher as teacher_module
+    from idrl.policy import PolicySpec
+    from idrl.train.sac import SAC
+
+    seen: list[dict] = []
+    replay = ReplayBuffer(1000, 3, 1, 1, 0.99)
+    rng = np.random.default_rng(0)
+    for _ in range(500):
+        replay.add(
+            rng.normal(0, [1, 10, 100], 3), np.zeros(1), 0.0, rng.normal(0, [1, 10, 100], 3), False, False
+        )
+    sac = SAC(3, 1, np.array([-1.0]), np.array([1.0]), replace(TINY, batch_size=400))
+    sac.update = lambda batch, step: seen.append(batch) or {}  # type: ignore[method-assign]
+    spec = PolicySpec("t", "Pendulum-v1", 0, "zeros", "delayed", 3, 1, (32, 32), (-1.0,), (1.0,))
+    agent = teacher_module.SACAgent(sac, replay, spec, state_noise=0.5)
+    agent.update(sac.config.learning_starts, rng)
+    batch = seen[0]
+    for key in ("obs", "next_obs"):
+        ratio = (batch[f"actor_{key}"] - batch[key]).std(0) / batch["obs"].std(0)
+        np.testing.assert_allclose(ratio.numpy(), 0.5, rtol=0.15)
+    assert agent.state_dict()["state_std"].shape == (3,)
+
+    noisy = replace(tiny(600), state_noise=0.3)
+    assert noisy.run_name == "teacher-noise0.3-s0" and tiny(600).run_name == "teacher-s0"
+    straight = train_teacher(noisy, tmp_path / "straight", progress=False)
+    train_teacher(replace(noisy, steps=300), tmp_path / "resumed", progress=False)
+    resumed = train_teacher(noisy, tmp_path / "resumed", resume=True, progress=False)
+    assert_same_policy(tmp_path / "straight" / "policy", tmp_path / "resumed" / "policy")
+    assert straight["final_validation_return"] == resumed["final_validation_return"]
+    clean = train_teacher(tiny(600), tmp_path / "clean", progress=False)
+    assert clean["final_validation_return"] != straight["final_validation_return"]

@@ -167,6 +167,10 @@ def test_a_target_ends_the_run_at_the_first_evaluation_that_reaches_it(teacher: 
     # a teacher trained on a budget other than the task's is named, so that the line repeats it
     (teacher.parent / "config.json").write_text(json.dumps({"env_id": "Pendulum-v1", "seed": 0, "steps": 30}))
     assert zoo.train_command(config) == f"{line} --teacher-steps 30"
+    (teacher.parent / "config.json").write_text(
+        json.dumps({"env_id": "Pendulum-v1", "seed": 0, "state_noise": 0.4})
+    )
+    assert zoo.train_command(config) == f"{line} --teacher-noise 0.4"
 
 
 def test_a_run_resumed_at_its_last_step_keeps_its_figures_and_one_short_of_it_is_refused(
@@ -283,6 +287,8 @@ def test_a_shipped_teacher_is_restored_instead_of_trained(
     assert json.loads((run_dir / "config.json").read_text())["teacher"] == str(restored / "best")
     assert result["steps"] == 400
     assert not zoo.restore_teacher("Pendulum-v1", 0, restored)  # an existing run is left alone
+    # a teacher trained with state noise is another teacher: the shipped one is not restored for it
+    assert not zoo.restore_teacher("Pendulum-v1", 0, tmp_path / "noisy", state_noise=0.3)
     text = zoo.report(zoo=tmp_path / "no-zoo", runs=tmp_path / "no-runs", filed=tmp_path / "no-filed")
     assert "## Shipped teachers" in text and "| Pendulum-v1 | 0 | " in text
     with pytest.raises(IdrlError, match="not a delay-free teacher run"):

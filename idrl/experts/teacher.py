@@ -29,6 +29,15 @@ class TeacherConfig:
     checkpoint_every: int = 20_000
     threads: int = 1
     sac: SACConfig = field(default_factory=SACConfig)
+    # std of Gaussian noise on the actor's input, in units of each state dimension's std (0: none):
+    # a teacher that acts well on an estimate of the state, as a delayed expert's belief gives it
+    state_noise: float = 0.0
+
+    @property
+    def run_name(self) -> str:
+        """Its folder's name under runs/experts/<task>: teacher-s<seed>, teacher-noise<x>-s<seed>."""
+        noise = f"-noise{self.state_noise:g}" if self.state_noise else ""
+        return f"teacher{noise}-s{self.seed}"
 
     @property
     def total_steps(self) -> int:
@@ -61,12 +70,17 @@ def actor_spec(
 
 
 class SACAgent:
-    """Plain SAC as a loop agent: uniform actions until `learning_starts`, one update per step."""
+    """Plain SAC as a loop agent: uniform actions until `learning_starts`, one update per step.
 
-    def __init__(self, sac: SAC, replay: ReplayBuffer, spec: PolicySpec) -> None:
-        self.sac, self.replay, self.spec = sac, replay, spec
+    With `state_noise` > 0 the actor acts and learns on s + state_noise * std * N(0, 1), std each
+    state dimension's std in the latest replay batch, while the critics see the true s.
+    """
+
+    def __init__(self, sac: SAC, replay: ReplayBuffer, spec: PolicySpec, state_noise: float = 0.0) -> None:
+        self.sac, self.replay, self.spec, self.state_noise = sac, replay, spec, state_noise
         self.low = np.asarray(spec.action_low, dtype=np.float32)
         self.high = np.asarray(spec.action_high, dtype=np.float32)
+        self.state_std = torch.zeros(spec.obs_dim)  # set by the first update
 
     def begin_episode(self, obs: np.ndarray, info: dict[str, Any]) -> None:
         pass
@@ -74,6 +88,9 @@ class SACAgent:
     def act(self, obs: np.ndarray, step: int, rng: np.random.Generator) -> np.ndarray:
         if step < self.sac.config.learning_starts:
             return rng.uniform(self.low, self.high).astype(np.float32)
+        if self.state_noise:
+            noise = self.state_noise * self.state_std.numpy() * rng.standard_normal(obs.shape)
+            obs = (obs + noise).astype(np.float32)
         return self.sac.act(obs[None])[0]
 
     def observe(self, step: EnvStep) -> None:
@@ -83,7 +100,13 @@ class SACAgent:
         cfg = self.sac.config
         if step < cfg.learning_starts:
             return None
-        return self.sac.update(self.replay.sample(cfg.batch_size, rng, torch.device("cpu")), step)
+        batch = self.replay.sample(cfg.batch_size, rng, torch.device("cpu"))
+        if self.state_noise:
+            self.state_std = batch["obs"].std(0)
+            scale = self.state_noise * self.state_std
+            batch["actor_obs"] = batch["obs"] + scale * torch.randn_like(batch["obs"])
+            batch["actor_next_obs"] = batch["next_obs"] + scale * torch.randn_like(batch["next_obs"])
+        return self.sac.update(batch, step)
 
     def policy(self) -> ActorPolicy:
         return ActorPolicy(self.spec, copy.deepcopy(self.sac.actor))
@@ -93,12 +116,15 @@ class SACAgent:
             "model": self.sac.state_dict(),
             "optim": self.sac.optim_state(),
             "replay": self.replay.state_dict(),
+            **({"state_std": self.state_std} if self.state_noise else {}),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.sac.load_state_dict(state["model"])
         self.sac.load_optim_state(state["optim"])
         self.replay.load_state_dict(state["replay"])
+        if self.state_noise:
+            self.state_std = state["state_std"]
 
 
 def teacher_loop(config: TeacherConfig) -> LoopConfig:
@@ -126,5 +152,6 @@ def train_teacher(config: TeacherConfig, run_dir: Path, resume: bool = False, pr
         SAC(obs_dim, act_dim, low, high, cfg),
         ReplayBuffer(cfg.buffer_size, obs_dim, act_dim, cfg.n_step, cfg.gamma),
         spec,
+        config.state_noise,
     )
     return run_loop(agent, loop, run_dir, resume, progress, desc=f"teacher {config.env_id}")

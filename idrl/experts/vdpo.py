@@ -23,6 +23,10 @@ This implementation, and where it departs from the reference code (see docs/expe
 * the policy loss is the closed-form KL(pi_D(.|x_t) || pi_teacher(.|s_t)) between the pre-tanh
   Gaussians, as in the reference: every `update_every` environment steps, `updates` gradient steps
   on replayed data collected by the delayed policy itself (sampled actions);
+* the teacher may be trained with state noise (`TeacherConfig.state_noise`, ``--teacher-noise``):
+  its actor acts and learns on s + noise, its critics on the true s, so that it acts well on an
+  estimate of the state as the belief gives one, and the delayed policy imitates a target that
+  asks less of its belief (the shipped teachers have none);
 * the reference's quirks are not copied: episodes are reset with distinct seeds, and the executed
   action is the delayed policy's own.
 """
@@ -216,16 +220,17 @@ def train_expert(
 ) -> tuple[Path, dict]:
     """`idrl expert train`: the task's teacher in root/<task>/teacher-s<seed> (restored from the
     shipped teachers, or trained, or resumed from its checkpoint, unless finished), then the VDPO
-    expert in root/<task>/vdpo[-<belief>][-h<horizon>]-d<D>-s<seed> distilled from its best policy (`vdpo.teacher` is set
+    expert in root/<task>/vdpo[-<belief>][-h<horizon>][-tnoise<x>]-d<D>-s<seed> distilled from its best policy (`vdpo.teacher` is set
     here). Both configs are checked before either trains, so a bad VDPO option fails at once, not
     after hours of teacher training."""
     task_dir = Path(root) / teacher.env_id.lower()
-    teacher_dir = task_dir / f"teacher-s{teacher.seed}"
+    teacher_dir = task_dir / teacher.run_name
     vdpo = replace(vdpo, teacher=str(teacher_dir / "best"))
     teacher_loop(teacher)  # each raises IdrlError on a bad option
     vdpo_loop(vdpo)
     check_threads(vdpo.threads)
-    if restore_teacher(teacher.env_id, teacher.seed, teacher_dir) and progress:
+    restored = restore_teacher(teacher.env_id, teacher.seed, teacher_dir, state_noise=teacher.state_noise)
+    if restored and progress:
         print(
             f"teacher: the shipped {teacher.env_id} teacher (seed {teacher.seed}), restored into {teacher_dir}"
         )
@@ -236,5 +241,7 @@ def train_expert(
     name = "vdpo" if vdpo.belief == "head" else f"vdpo-{vdpo.belief}"  # the default keeps its old name
     if vdpo.belief_horizon != 1:
         name += f"-h{vdpo.belief_horizon}"
+    if teacher.state_noise:
+        name += f"-tnoise{teacher.state_noise:g}"
     run_dir = task_dir / f"{name}-d{vdpo.delay}-s{vdpo.seed}"
     return run_dir, train_vdpo(vdpo, run_dir, resume=resume, progress=progress)

@@ -113,13 +113,14 @@ def _place(policy_dir: Path, card: dict[str, Any], target: Path) -> ZooEntry:
     return ZooEntry.of(card, target)
 
 
-def teacher_key(env_id: str, seed: int) -> str:
-    return f"{env_id.lower()}-s{seed}"
+def teacher_key(env_id: str, seed: int, state_noise: float = 0.0) -> str:
+    noise = f"-noise{state_noise:g}" if state_noise else ""  # TeacherConfig.state_noise
+    return f"{env_id.lower()}{noise}-s{seed}"
 
 
-def shelved_teacher(env_id: str, seed: int, teachers: Path | None = None) -> Path:
-    """The folder of the shipped teacher for (task, seed), whether or not it is there yet."""
-    return (teachers or TEACHERS) / teacher_key(env_id, seed)
+def shelved_teacher(env_id: str, seed: int, teachers: Path | None = None, state_noise: float = 0.0) -> Path:
+    """The folder of the shipped teacher for (task, seed, state noise), whether or not it is there yet."""
+    return (teachers or TEACHERS) / teacher_key(env_id, seed, state_noise)
 
 
 def list_teachers(teachers: Path | None = None) -> list[ZooEntry]:
@@ -149,21 +150,24 @@ def ship_teacher(teacher_dir: Path, teachers: Path | None = None) -> ZooEntry:
         "config": config,
         "result": result,
         "commands": [
-            f"idrl expert teacher --env {policy.spec.env_id} --steps {result['steps']} --seed {config['seed']}",
+            f"idrl expert teacher --env {policy.spec.env_id} --steps {result['steps']} --seed {config['seed']}"
+            + (f" --state-noise {config['state_noise']:g}" if config.get("state_noise") else ""),
             f"idrl expert ship-teacher {teacher_dir}",
         ],
         "git_commit": git_commit(),
         "hardware": hardware(),
         "software": software_versions(),  # the evaluation's: MuJoCo releases move returns a little
     }
-    target = shelved_teacher(policy.spec.env_id, config["seed"], teachers)
+    target = shelved_teacher(policy.spec.env_id, config["seed"], teachers, config.get("state_noise", 0.0))
     return _place(teacher_dir / "best", card, target)
 
 
-def restore_teacher(env_id: str, seed: int, run_dir: Path, teachers: Path | None = None) -> bool:
-    """Make `run_dir` the finished teacher run of the shipped teacher for (task, seed), if one is
-    shipped and `run_dir` holds no run yet (an unfinished local run is left to resume); True if restored."""
-    shipped = shelved_teacher(env_id, seed, teachers)
+def restore_teacher(
+    env_id: str, seed: int, run_dir: Path, teachers: Path | None = None, state_noise: float = 0.0
+) -> bool:
+    """Make `run_dir` the finished teacher run of the shipped teacher for (task, seed, state noise), if
+    one is shipped and `run_dir` holds no run yet (an unfinished local run is left to resume); True if restored."""
+    shipped = shelved_teacher(env_id, seed, teachers, state_noise)
     run_dir = Path(run_dir)
     if not (shipped / CARD_FILE).exists() or run_dir.exists():
         return False
@@ -180,7 +184,8 @@ def restore_teacher(env_id: str, seed: int, run_dir: Path, teachers: Path | None
 def train_command(config: dict[str, Any]) -> str:
     """The `idrl expert train` line that repeats a VDPO run from its saved config (what it departs
     from the defaults in, beside task, delay, steps and seed), with `--teacher-steps` when its
-    teacher's run (beside it, if there) had a budget other than the task's."""
+    teacher's run (beside it, if there) had a budget other than the task's, `--teacher-noise` when
+    it had a state noise."""
     from idrl.experts.teacher import TeacherConfig
     from idrl.experts.vdpo import VDPOConfig  # here: vdpo imports this module
 
@@ -192,9 +197,12 @@ def train_command(config: dict[str, Any]) -> str:
             parts.append(f"--{key.replace('_', '-')} {config[key]}")
     teacher_config = Path(config["teacher"]).parent / "config.json" if config.get("teacher") else None
     if teacher_config and teacher_config.exists():
-        steps = json.loads(teacher_config.read_text()).get("steps")
+        teacher = json.loads(teacher_config.read_text())
+        steps = teacher.get("steps")
         if steps is not None and steps != TeacherConfig(env_id=config["env_id"]).total_steps:
             parts.append(f"--teacher-steps {steps}")
+        if teacher.get("state_noise"):
+            parts.append(f"--teacher-noise {teacher['state_noise']:g}")
     return " ".join(parts)
 
 
@@ -256,7 +264,7 @@ def _ship_one(
             f"its best validation return {result['best_validation_return']:.2f} missed --stop-at {result['stop_at']:.2f}",
         )
     if teacher_dir is None:
-        target = shelved_teacher(config["env_id"], config["seed"], teachers)
+        target = shelved_teacher(config["env_id"], config["seed"], teachers, config.get("state_noise", 0.0))
     else:
         target = (zoo or ZOO) / zoo_key(config["env_id"], config["delay"])
     if (target / CARD_FILE).exists():
@@ -288,7 +296,8 @@ def ship_finished(
     teacher_dir = Path(config["teacher"]).parent if "teacher" in config else None
     if teacher_dir is not None:
         teacher = json.loads((teacher_dir / "config.json").read_text())
-        if not (shelved_teacher(teacher["env_id"], teacher["seed"], teachers) / CARD_FILE).exists():
+        shelf = shelved_teacher(teacher["env_id"], teacher["seed"], teachers, teacher.get("state_noise", 0.0))
+        if not (shelf / CARD_FILE).exists():
             done += ship_finished(teacher_dir, filed, zoo, teachers)
     entry, why_not = _ship_one(run_dir, config, teacher_dir, zoo, teachers)
     return [*done, Shipping(run_dir, entry, why_not, file_run(run_dir, filed))]
@@ -331,23 +340,29 @@ def runs_under_way(runs: Path) -> list[dict[str, Any]]:
     from idrl.experts.teacher import TeacherConfig
 
     found = []
-    for path in sorted([*runs.glob("*/teacher-s*/config.json"), *runs.glob("*/vdpo-*-s*/config.json")]):
+    for path in sorted([*runs.glob("*/teacher-*s*/config.json"), *runs.glob("*/vdpo-*-s*/config.json")]):
         folder, config = path.parent, json.loads(path.read_text())
         if (folder / "result.json").exists():
             continue
         env_id, vdpo = config["env_id"], "delay" in config
         budget = config["steps"] or TeacherConfig(env_id=env_id).total_steps
+        noise = f" --state-noise {config['state_noise']:g}" if config.get("state_noise") else ""
         resume = (
             f"{train_command({**config, 'steps': budget})} --root {runs} --resume --ship"
             if vdpo
             else f"idrl expert teacher --env {env_id} --seed {config['seed']} --eval-every {config['eval_every']} "
-            f"--steps {budget} --out {folder} --resume --ship"
+            f"--steps {budget}{noise} --out {folder} --resume --ship"
         )
         found.append({
             "env_id": env_id, "run": folder.name if vdpo else "teacher", "step": last_step(folder) or 0,
             "budget": budget, "validation": latest(folder, "eval/return"), "state": activity(folder), "resume": resume,
         })  # fmt: skip
     return found
+
+
+def _noise(teacher_config: dict[str, Any]) -> str:
+    noise = teacher_config.get("state_noise", 0.0)
+    return f" (state noise {noise:g})" if noise else ""
 
 
 def report(
@@ -418,7 +433,8 @@ def report(
             ev, result = e.card["evaluation"], e.card["result"]
             wall = result.get("wall_s")
             lines.append(
-                f"| {e.env_id} | {e.card['seed']} | {ev['return_mean']:.2f} +- {ev['return_std']:.2f} | "
+                f"| {e.env_id} | {e.card['seed']}{_noise(e.card['config'])} | "
+                f"{ev['return_mean']:.2f} +- {ev['return_std']:.2f} | "
                 f"{result['best_validation_return']:.2f} | {result['steps']} | "
                 f"{'-' if wall is None else f'{wall:.0f}'} | `{(result.get('git_commit') or '-')[:10]}` |"
             )

@@ -78,10 +78,15 @@ class SAC(nn.Module):
             alpha log pi(a|s) - min_i Q_i(s, a),  a ~ pi(s)
         each followed by a temperature step on -log_alpha (log pi(a|s) + target_entropy). Then Polyak
         averaging of the target critics with rate tau.
+
+        The actor may see other inputs than the critics (asymmetric actor-critic): the batch's
+        optional ``actor_obs`` and ``actor_next_obs`` (a noisy copy of the state, for a teacher
+        robust to a delayed expert's belief error) replace ``obs`` and ``next_obs`` wherever pi reads them.
         """
         cfg = self.config
+        actor_obs = batch.get("actor_obs", batch["obs"])
         with torch.no_grad():
-            next_action, next_log_prob = self.actor.sample(batch["next_obs"])
+            next_action, next_log_prob = self.actor.sample(batch.get("actor_next_obs", batch["next_obs"]))
             q1_t, q2_t = self.critic_target(batch["next_obs"], next_action)
             soft_value = torch.min(q1_t, q2_t) - self.alpha * next_log_prob
             target = batch["reward"] + (1 - batch["done"]) * batch["discount"] * soft_value
@@ -93,7 +98,7 @@ class SAC(nn.Module):
         if step % cfg.policy_frequency == 0:
             self.critic.requires_grad_(False)  # the actor step needs dQ/da only, not critic weight grads
             for _ in range(cfg.policy_frequency):
-                action, log_prob = self.actor.sample(batch["obs"])
+                action, log_prob = self.actor.sample(actor_obs)
                 q1_pi, q2_pi = self.critic(batch["obs"], action)
                 actor_loss = (self.alpha * log_prob - torch.min(q1_pi, q2_pi)).mean()
                 gradient_step(self.actor_opt, actor_loss)
