@@ -9,7 +9,8 @@ This evaluates, in the delayed environment, on the report seed set (never used f
 * the teacher on the true s_t, read from the simulator: the ceiling of any delayed policy.
 
 If the second is far above the first, the distillation is the bottleneck; if it is near the first,
-a better belief is needed. Each policy is timed too.
+a better belief is needed. `--teacher` puts another teacher (one trained with state noise, say) in
+place of each expert's own on the last two: how much better it acts on the same beliefs.
 
     python bench/belief_return.py --policy runs/experts/halfcheetah-v4/vdpo-rollout-d10-s0/best \\
         --out results/bench-belief-return.json
@@ -29,6 +30,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument(
         "--policy", type=Path, nargs="+", required=True, help="VDPO policy folders with a belief"
+    )
+    parser.add_argument(
+        "--teacher", type=Path, default=None, help="a teacher policy folder [default: each expert's own]"
     )
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--out", type=Path, default=Path("results/bench-belief-return.json"))
@@ -81,9 +85,11 @@ def main() -> None:
         if expert.spec.belief is None:
             raise SystemExit(f"{folder}: this policy has no belief of its own (head belief or none)")
         config = json.loads((folder.parent / "config.json").read_text())
-        teacher = load_policy(config["teacher"])
+        teacher_dir = args.teacher or Path(config["teacher"])
+        teacher = load_policy(teacher_dir)
         env_id, delay = expert.spec.env_id, expert.spec.delay
-        row = {"policy": str(folder), "env_id": env_id, "delay": delay, "belief": expert.spec.belief}
+        row = {"policy": str(folder), "teacher": str(teacher_dir), "env_id": env_id, "delay": delay,
+               "belief": expert.spec.belief}  # fmt: skip
         for name, policy in (("expert", expert), ("teacher_on_belief", TeacherOnBelief(expert, teacher))):
             result = evaluate(policy, env_id, delay, args.episodes, REPORT_SEED)
             row[name] = {"mean": result.mean, "std": result.std}
@@ -102,8 +108,8 @@ def main() -> None:
         f"{REPORT_SEED} (mean +- std). Teacher on the belief: the teacher's action at the expert's "
         "predicted s_t; teacher on the truth: at the true s_t.",
         "",
-        "| task | delay | belief | policy | expert | teacher on the belief | teacher on the truth |",
-        "|---|---:|---|---|---:|---:|---:|",
+        "| task | delay | belief | policy | teacher | expert | teacher on the belief | teacher on the truth |",
+        "|---|---:|---|---|---|---:|---:|---:|",
     ]
     for r in rows:
         cells = [
@@ -111,7 +117,9 @@ def main() -> None:
             for k in ("expert", "teacher_on_belief", "teacher_on_truth")
         ]
         lines.append(
-            f"| {r['env_id']} | {r['delay']} | {r['belief']} | `{r['policy']}` | " + " | ".join(cells) + " |"
+            f"| {r['env_id']} | {r['delay']} | {r['belief']} | `{r['policy']}` | `{r['teacher']}` | "
+            + " | ".join(cells)
+            + " |"
         )
     args.out.with_suffix(".md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
