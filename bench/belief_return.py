@@ -35,6 +35,10 @@ def main() -> None:
         "--teacher", type=Path, default=None, help="a teacher policy folder [default: each expert's own]"
     )
     parser.add_argument("--episodes", type=int, default=20)
+    parser.add_argument(
+        "--seed-set", choices=["report", "validation"], default="report",
+        help="evaluation seeds: validation ones for a comparison that chooses what to train next",
+    )  # fmt: skip
     parser.add_argument("--out", type=Path, default=Path("results/bench-belief-return.json"))
     args = parser.parse_args()
 
@@ -46,9 +50,11 @@ def main() -> None:
     from idrl.policy import ActorPolicy, load_policy
     from idrl.provenance import bench_header, bench_record, git_commit
     from idrl.train.evaluate import EVAL_SEED_BASE, evaluate
+    from idrl.train.loop import VALIDATION_SEED
 
     torch.set_num_threads(1)
     commit = git_commit()
+    seed_set = REPORT_SEED if args.seed_set == "report" else VALIDATION_SEED
 
     class TeacherOnBelief:
         """The teacher's mean action at the expert's predicted s_t."""
@@ -69,7 +75,7 @@ def main() -> None:
         returns = []
         for i in range(args.episodes):
             env = make_env(env_id, delay, observation="augmented")
-            _, info = env.reset(seed=EVAL_SEED_BASE + REPORT_SEED * 10_000 + i)
+            _, info = env.reset(seed=EVAL_SEED_BASE + seed_set * 10_000 + i)
             done, ret = False, 0.0
             while not done:
                 action = teacher.act(info["state"][None])[0]
@@ -91,7 +97,7 @@ def main() -> None:
         row = {"policy": str(folder), "teacher": str(teacher_dir), "env_id": env_id, "delay": delay,
                "belief": expert.spec.belief}  # fmt: skip
         for name, policy in (("expert", expert), ("teacher_on_belief", TeacherOnBelief(expert, teacher))):
-            result = evaluate(policy, env_id, delay, args.episodes, REPORT_SEED)
+            result = evaluate(policy, env_id, delay, args.episodes, seed_set)
             row[name] = {"mean": result.mean, "std": result.std}
         truth = teacher_on_truth(teacher, env_id, delay)
         row["teacher_on_truth"] = {"mean": float(np.mean(truth)), "std": float(np.std(truth))}
@@ -99,13 +105,13 @@ def main() -> None:
         rows.append(row)
 
     result = {**bench_record("belief-return", commit, 1), "episodes": args.episodes,
-              "seed_set": REPORT_SEED, "rows": rows}  # fmt: skip
+              "seed_set": seed_set, "rows": rows}  # fmt: skip
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
     lines = [
         *bench_header("A VDPO expert's belief: its ceiling in return", result),
-        f"Returns over {args.episodes} deterministic episodes in the delayed environment, report seed set "
-        f"{REPORT_SEED} (mean +- std). Teacher on the belief: the teacher's action at the expert's "
+        f"Returns over {args.episodes} deterministic episodes in the delayed environment, {args.seed_set} "
+        f"seed set {seed_set} (mean +- std). Teacher on the belief: the teacher's action at the expert's "
         "predicted s_t; teacher on the truth: at the true s_t.",
         "",
         "| task | delay | belief | policy | teacher | expert | teacher on the belief | teacher on the truth |",
