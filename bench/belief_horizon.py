@@ -52,7 +52,7 @@ def main() -> None:
     from vdpo_rows import load_rows
 
     from idrl.experts.vdpo import gaussian_kl
-    from idrl.nets import BELIEFS, Belief, RolloutBelief
+    from idrl.nets import BELIEFS, Belief
     from idrl.provenance import bench_header, bench_record, git_commit
     from idrl.train.updates import gradient_step
 
@@ -74,10 +74,7 @@ def main() -> None:
         return {"mse_per_step": per_step.tolist(), "teacher_kl_at_prediction": kl.item()}
 
     rows = []
-    own = RolloutBelief(obs_dim, act_dim, delay, config.belief_hidden)
-    own.load_state_dict(
-        {k.removeprefix("belief."): v for k, v in state["actor"].items() if k.startswith("belief.")}
-    )
+    own = data.own_belief()
     rows.append(
         {"model": f"the run's own (one-step, {state['step']} steps of updates, all rows)", **measure(own)}
     )

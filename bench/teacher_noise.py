@@ -40,7 +40,6 @@ def main() -> None:
     from vdpo_rows import load_rows
 
     from idrl.envs import make_env
-    from idrl.nets import RolloutBelief
     from idrl.policy import ActorPolicy, load_policy
     from idrl.provenance import bench_header, bench_record, git_commit
     from idrl.train.evaluate import EVAL_SEED_BASE
@@ -52,12 +51,8 @@ def main() -> None:
     config, obs_dim, delay = data.config, data.obs_dim, data.config.delay
     true = data.test_w.view(-1, delay, obs_dim)[:, -1]
     std = data.train_w.view(-1, delay, obs_dim)[:, -1].std(0)  # of s_t where the delayed policy goes
-    belief = RolloutBelief(obs_dim, data.teacher.action_scale.shape[-1], delay, config.belief_hidden)
-    belief.load_state_dict(
-        {k.removeprefix("belief."): v for k, v in data.state["actor"].items() if k.startswith("belief.")}
-    )
     with torch.no_grad():
-        error = (belief.predict(data.test_x)[:, -1] - true) / std
+        error = (data.own_belief().predict(data.test_x)[:, -1] - true) / std
     rms = error.pow(2).mean(0).sqrt()
 
     def episodes(teacher: ActorPolicy, rho: float | None) -> list[float]:

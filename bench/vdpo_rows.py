@@ -14,6 +14,7 @@ from typing import Any
 import torch
 
 from idrl.experts.vdpo import VDPOConfig
+from idrl.nets import RolloutBelief
 from idrl.policy import load_policy
 
 
@@ -27,6 +28,17 @@ class VDPORows:
     train_w: torch.Tensor  # the true s_{t-D+1..t}, concatenated
     test_x: torch.Tensor  # the last `test_rows`, never trained on
     test_w: torch.Tensor
+
+    def own_belief(self) -> RolloutBelief:
+        """The rollout belief the run trained (on every row, the last ones included)."""
+        belief = RolloutBelief(
+            self.obs_dim, self.teacher.action_scale.shape[-1], self.config.delay, self.config.belief_hidden
+        )
+        prefix = "belief."
+        belief.load_state_dict(
+            {k.removeprefix(prefix): v for k, v in self.state["actor"].items() if k.startswith(prefix)}
+        )
+        return belief
 
 
 def load_rows(checkpoint: Path, test_rows: int) -> VDPORows:
