@@ -9,8 +9,8 @@ This evaluates, in the delayed environment, on the report seed set (never used f
 * the teacher on the true s_t, read from the simulator: the ceiling of any delayed policy.
 
 If the second is far above the first, the distillation is the bottleneck; if it is near the first,
-a better belief is needed. `--teacher` puts another teacher (one trained with state noise, say) in
-place of each expert's own on the last two: how much better it acts on the same beliefs.
+a better belief is needed. `--teachers` puts other teachers (one trained with state noise, say) in
+place of each expert's own on the last two, a row each: how much better they act on the same beliefs.
 
     python bench/belief_return.py --policy runs/experts/halfcheetah-v4/vdpo-rollout-d10-s0/best \\
         --out results/bench-belief-return.json
@@ -32,7 +32,11 @@ def main() -> None:
         "--policy", type=Path, nargs="+", required=True, help="VDPO policy folders with a belief"
     )
     parser.add_argument(
-        "--teacher", type=Path, default=None, help="a teacher policy folder [default: each expert's own]"
+        "--teachers",
+        type=Path,
+        nargs="+",
+        default=None,
+        help="teacher policy folders [default: each expert's own]",
     )
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument(
@@ -91,18 +95,18 @@ def main() -> None:
         if expert.spec.belief is None:
             raise SystemExit(f"{folder}: this policy has no belief of its own (head belief or none)")
         config = json.loads((folder.parent / "config.json").read_text())
-        teacher_dir = args.teacher or Path(config["teacher"])
-        teacher = load_policy(teacher_dir)
         env_id, delay = expert.spec.env_id, expert.spec.delay
-        row = {"policy": str(folder), "teacher": str(teacher_dir), "env_id": env_id, "delay": delay,
-               "belief": expert.spec.belief}  # fmt: skip
-        for name, policy in (("expert", expert), ("teacher_on_belief", TeacherOnBelief(expert, teacher))):
-            result = evaluate(policy, env_id, delay, args.episodes, seed_set)
-            row[name] = {"mean": result.mean, "std": result.std}
-        truth = teacher_on_truth(teacher, env_id, delay)
-        row["teacher_on_truth"] = {"mean": float(np.mean(truth)), "std": float(np.std(truth))}
-        print(row)
-        rows.append(row)
+        own = evaluate(expert, env_id, delay, args.episodes, seed_set)
+        for teacher_dir in args.teachers or [Path(config["teacher"])]:
+            teacher = load_policy(teacher_dir)
+            row = {"policy": str(folder), "teacher": str(teacher_dir), "env_id": env_id, "delay": delay,
+                   "belief": expert.spec.belief, "expert": {"mean": own.mean, "std": own.std}}  # fmt: skip
+            on_belief = evaluate(TeacherOnBelief(expert, teacher), env_id, delay, args.episodes, seed_set)
+            row["teacher_on_belief"] = {"mean": on_belief.mean, "std": on_belief.std}
+            truth = teacher_on_truth(teacher, env_id, delay)
+            row["teacher_on_truth"] = {"mean": float(np.mean(truth)), "std": float(np.std(truth))}
+            print(row)
+            rows.append(row)
 
     result = {**bench_record("belief-return", commit, 1), "episodes": args.episodes,
               "seed_set": seed_set, "rows": rows}  # fmt: skip

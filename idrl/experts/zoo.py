@@ -124,8 +124,11 @@ def shelved_teacher(env_id: str, seed: int, teachers: Path | None = None, state_
 
 
 def list_teachers(teachers: Path | None = None) -> list[ZooEntry]:
-    """Every shipped teacher (delay 0), sorted by task and seed."""
-    return sorted(_shelf(teachers or TEACHERS), key=lambda e: (e.env_id, e.card["seed"]))
+    """Every shipped teacher (delay 0), sorted by task, seed and state noise."""
+    return sorted(
+        _shelf(teachers or TEACHERS),
+        key=lambda e: (e.env_id, e.card["seed"], e.card["config"].get("state_noise", 0.0)),
+    )
 
 
 def ship_teacher(teacher_dir: Path, teachers: Path | None = None) -> ZooEntry:
@@ -415,6 +418,9 @@ def report(
         "students of other widths on the same rows. On a chaotic task one fall moves a 20-episode figure",
         "a lot, and rounding alone can decide it: results/bench-batch-rounding.md evaluates the Walker2d-v4",
         "teacher over the same episodes one environment at a time and 20 together.",
+        "results/bench-teacher-noise.md puts teachers on states with Gaussian noise of a belief's error size,",
+        "and results/bench-belief-return-noisy-teacher.md a teacher trained on such noise (`--state-noise`)",
+        "on that belief: the test of distilling from a teacher that asks less of the belief.",
         "",
     ]
     shelf = list_teachers(teachers)
@@ -425,6 +431,8 @@ def report(
             "The delay-free SAC teachers in `idrl/experts/teachers/*/` (`idrl expert ship-teacher`), from",
             "which every delay's expert is distilled; `idrl expert train` restores the task's teacher from",
             f"here instead of training it. Return: {REPORT_EPISODES} deterministic episodes on the report seeds.",
+            "A seed marked with a state noise is another teacher, trained with `--state-noise` (its actor acts",
+            "and learns on noisy states, see `idrl/experts/vdpo.py`), used by `idrl expert train --teacher-noise`.",
             "",
             "| task | seed | return (mean +- std) | best validation return | steps | wall time (s) | commit |",
             "|---|---:|---:|---:|---:|---:|---|",
