@@ -297,7 +297,8 @@ def expert_teacher(
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def expert_train(
     env_id: str, delay: int, steps: int, belief: str, belief_horizon: int, teacher_steps: int | None,
-    teacher_noise: float, seed: int, eval_every: int, stop_at: str | None, threads: int, root: str, resume: bool, ship: bool, quiet: bool,
+    teacher_noise: float, seed: int, eval_every: int, stop_at: str | None, threads: int, root: str,
+    resume: bool, ship: bool, quiet: bool,
 ) -> None:  # fmt: skip
     """Train the task's teacher (once, shared by all delays) and the VDPO expert for DELAY."""
     from idrl.delay import check_delay

@@ -143,10 +143,12 @@ def ship_teacher(teacher_dir: Path, teachers: Path | None = None) -> ZooEntry:
         )
     config = json.loads((teacher_dir / "config.json").read_text())
     result = json.loads((teacher_dir / "result.json").read_text())
+    noise = config.get("state_noise", 0.0)
+    seen = f"its actor on states with noise of {noise:g} state stds" if noise else "on the true state"
     card = {
         "env_id": policy.spec.env_id,
         "seed": config["seed"],
-        "algorithm": "sac (delay-free, on the true state)",
+        "algorithm": f"sac (delay-free, {seen})",
         "evaluation": evaluate_policy(policy),
         "policy_sha256": policy.checkpoint_hash,
         "selected": "best/ (best mean return on the validation seeds)",
