@@ -332,13 +332,11 @@ expert.add_command(eval_policy, "eval")
 @click.option("--teacher", "teacher_dir", required=True, type=click.Path(exists=True, file_okay=False))
 def expert_ship(run_dir: str, teacher_dir: str) -> None:
     """Evaluate a finished VDPO run on the report seeds and add it, with its card, to the zoo."""
-    from idrl.experts.zoo import shelved_teacher, ship
+    from idrl.experts.zoo import ship, teacher_shelf
 
     entry = ship(Path(run_dir), Path(teacher_dir))
     _echo_shipped(entry)
-    teacher = entry.card["teacher"]["config"]
-    shelf = shelved_teacher(entry.env_id, teacher.get("seed", 0), state_noise=teacher.get("state_noise", 0.0))
-    if not (shelf / "card.json").exists():
+    if not (teacher_shelf(entry.card["teacher"]["config"]) / "card.json").exists():
         click.echo(f"its teacher is not shipped yet: `idrl expert ship-teacher {teacher_dir}` keeps it")
 
 

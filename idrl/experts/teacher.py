@@ -17,6 +17,11 @@ from idrl.train.replay import ReplayBuffer
 from idrl.train.sac import SAC, SACConfig
 
 
+def noise_tag(state_noise: float) -> str:
+    """The part of a teacher's folder names that tells its state noise ("" without one)."""
+    return f"-noise{state_noise:g}" if state_noise else ""
+
+
 @dataclass(frozen=True)
 class TeacherConfig:
     """A teacher run; saved as config.json, from which the run can be repeated."""
@@ -36,8 +41,7 @@ class TeacherConfig:
     @property
     def run_name(self) -> str:
         """Its folder's name under runs/experts/<task>: teacher-s<seed>, teacher-noise<x>-s<seed>."""
-        noise = f"-noise{self.state_noise:g}" if self.state_noise else ""
-        return f"teacher{noise}-s{self.seed}"
+        return f"teacher{noise_tag(self.state_noise)}-s{self.seed}"
 
     @property
     def total_steps(self) -> int:

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from idrl.errors import IdrlError
+from idrl.experts.teacher import TeacherConfig, noise_tag
 from idrl.fileutil import activity, atomic_dir
 from idrl.policy import SPEC_FILE, WEIGHTS_FILE, ActorPolicy, load_policy
 from idrl.provenance import git_commit, hardware, software_versions
@@ -114,13 +115,17 @@ def _place(policy_dir: Path, card: dict[str, Any], target: Path) -> ZooEntry:
 
 
 def teacher_key(env_id: str, seed: int, state_noise: float = 0.0) -> str:
-    noise = f"-noise{state_noise:g}" if state_noise else ""  # TeacherConfig.state_noise
-    return f"{env_id.lower()}{noise}-s{seed}"
+    return f"{env_id.lower()}{noise_tag(state_noise)}-s{seed}"
 
 
 def shelved_teacher(env_id: str, seed: int, teachers: Path | None = None, state_noise: float = 0.0) -> Path:
     """The folder of the shipped teacher for (task, seed, state noise), whether or not it is there yet."""
     return (teachers or TEACHERS) / teacher_key(env_id, seed, state_noise)
+
+
+def teacher_shelf(config: dict[str, Any], teachers: Path | None = None) -> Path:
+    """`shelved_teacher` for a teacher run's saved config (its task, seed and state noise)."""
+    return shelved_teacher(config["env_id"], config.get("seed", 0), teachers, config.get("state_noise", 0.0))
 
 
 def list_teachers(teachers: Path | None = None) -> list[ZooEntry]:
@@ -163,7 +168,7 @@ def ship_teacher(teacher_dir: Path, teachers: Path | None = None) -> ZooEntry:
         "hardware": hardware(),
         "software": software_versions(),  # the evaluation's: MuJoCo releases move returns a little
     }
-    target = shelved_teacher(policy.spec.env_id, config["seed"], teachers, config.get("state_noise", 0.0))
+    target = teacher_shelf(config, teachers)
     return _place(teacher_dir / "best", card, target)
 
 
@@ -191,7 +196,6 @@ def train_command(config: dict[str, Any]) -> str:
     from the defaults in, beside task, delay, steps and seed), with `--teacher-steps` when its
     teacher's run (beside it, if there) had a budget other than the task's, `--teacher-noise` when
     it had a state noise."""
-    from idrl.experts.teacher import TeacherConfig
     from idrl.experts.vdpo import VDPOConfig  # here: vdpo imports this module
 
     parts = [f"idrl expert train --env {config['env_id']} --delay {config['delay']}",
@@ -269,7 +273,7 @@ def _ship_one(
             f"its best validation return {result['best_validation_return']:.2f} missed --stop-at {result['stop_at']:.2f}",
         )
     if teacher_dir is None:
-        target = shelved_teacher(config["env_id"], config["seed"], teachers, config.get("state_noise", 0.0))
+        target = teacher_shelf(config, teachers)
     else:
         target = (zoo or ZOO) / zoo_key(config["env_id"], config["delay"])
     if (target / CARD_FILE).exists():
@@ -301,8 +305,7 @@ def ship_finished(
     teacher_dir = Path(config["teacher"]).parent if "teacher" in config else None
     if teacher_dir is not None:
         teacher = json.loads((teacher_dir / "config.json").read_text())
-        shelf = shelved_teacher(teacher["env_id"], teacher["seed"], teachers, teacher.get("state_noise", 0.0))
-        if not (shelf / CARD_FILE).exists():
+        if not (teacher_shelf(teacher, teachers) / CARD_FILE).exists():
             done += ship_finished(teacher_dir, filed, zoo, teachers)
     entry, why_not = _ship_one(run_dir, config, teacher_dir, zoo, teachers)
     return [*done, Shipping(run_dir, entry, why_not, file_run(run_dir, filed))]
@@ -342,8 +345,6 @@ def runs_under_way(runs: Path) -> list[dict[str, Any]]:
     """Teacher and VDPO runs under `runs` that started and have not finished (no result.json): how
     far each got, its latest validation return, whether a process trains it, and how to resume it
     (with `--ship`, so that it is shipped or filed once it is done)."""
-    from idrl.experts.teacher import TeacherConfig
-
     found = []
     for path in sorted([*runs.glob("*/teacher-*s*/config.json"), *runs.glob("*/vdpo-*-s*/config.json")]):
         folder, config = path.parent, json.loads(path.read_text())
