@@ -424,6 +424,8 @@ def report(
         "results/bench-teacher-noise.md puts teachers on states with Gaussian noise of a belief's error size,",
         "and results/bench-belief-return-noisy-teacher.md a teacher trained on such noise (`--state-noise`)",
         "on that belief: the test of distilling from a teacher that asks less of the belief.",
+        "results/bench-teacher-noise-d25.md does the same for the HalfCheetah-v4 D=25 belief, whose error is",
+        "larger.",
         "",
     ]
     shelf = list_teachers(teachers)
