@@ -235,8 +235,17 @@ def test_ship_then_collect_with_the_expert(
         and "| Pendulum-v1 | 3 | rollout | 400 | 0 | -812.50 | -813.50 | - |" in text
     )
     assert "| Pendulum-v1 | 2 | rollout |" not in text
+    (row,) = [line for line in text.splitlines() if line.startswith("| Pendulum-v1 | 2 | ")]
+    assert "(state noise" not in card["algorithm"] + row
     with pytest.raises(IdrlError, match="no finished run"):
         zoo.file_run(tmp_path / "run" / "policy", filed)
+    noisy = tmp_path / "noisy-teacher"  # the same policy, as if its run had trained with state noise
+    shutil.copytree(teacher.parent, noisy)
+    config = json.loads((noisy / "config.json").read_text())
+    (noisy / "config.json").write_text(json.dumps({**config, "state_noise": 0.3}))
+    entry = zoo.ship(tmp_path / "run", noisy)
+    assert "teacher (state noise 0.3);" in entry.card["algorithm"]
+    assert " (state noise 0.3) | head |" in zoo.report(runs=runs, filed=filed)
 
 
 def test_ship_on_finish_ships_the_teacher_first_and_never_a_worse_or_short_run(

@@ -230,8 +230,8 @@ def ship(run_dir: Path, teacher_dir: Path, zoo: Path | None = None, which: str =
         "env_id": spec.env_id,
         "delay": spec.delay,
         "pre_actions": spec.pre_actions,
-        "algorithm": f"vdpo ({run_config.get('belief', 'head')} belief, distilled from a SAC teacher; "
-        "see idrl/experts/vdpo.py)",
+        "algorithm": f"vdpo ({run_config.get('belief', 'head')} belief, distilled from a SAC teacher"
+        f"{_noise(teacher_config)}; see idrl/experts/vdpo.py)",
         "evaluation": evaluate_policy(policy),
         "teacher_evaluation": evaluate_policy(teacher),
         "policy_sha256": policy.checkpoint_hash,
@@ -404,7 +404,7 @@ def report(
         validation = f"{vdpo['best_validation_return']:.2f} / {'-' if target is None else f'{target:.2f}'}"
         lines.append(
             f"| {e.env_id} | {e.delay} | {ev['return_mean']:.2f} +- {ev['return_std']:.2f} | "
-            f"{'-' if paper is None else f'{paper:.2f}'} | {te['return_mean']:.2f} +- {te['return_std']:.2f} | "
+            f"{'-' if paper is None else f'{paper:.2f}'} | {te['return_mean']:.2f} +- {te['return_std']:.2f}{_noise(e.card['teacher']['config'])} | "
             f"{e.card['vdpo']['config'].get('belief', 'head')} | {vdpo['steps']} | {validation} | {vdpo['wall_s']:.0f} | `{(e.card['git_commit'] or '-')[:10]}` |"
         )
     lines += [
