@@ -172,10 +172,6 @@ class DelayLine:
         actions = np.stack(window) if window else np.zeros((0, *self._action_shape), self._pre_dtype)
         return augment(self.observation(), actions)
 
-    def current_state(self) -> np.ndarray:
-        """The true, undelayed s_t."""
-        return self._states[-1]
-
 
 class ObservationDelay(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """A constant observation delay of D steps (D = 0: identity), the reference semantics.

@@ -20,7 +20,6 @@ from idrl.errors import IdrlError
 
 MAIN_FILE = "main_data.hdf5"
 METADATA_FILE = "metadata.json"
-STEP_KEYS = ("actions", "rewards", "terminations", "truncations")
 
 
 def resolve_dataset(ref: str | Path, root: str | Path | None = None) -> tuple[Path, str]:
