@@ -26,7 +26,7 @@ This implementation, and where it departs from the reference code (see docs/expe
 * the teacher may be trained with state noise (`TeacherConfig.state_noise`, ``--teacher-noise``):
   its actor acts and learns on s + noise, its critics on the true s, so that it acts well on an
   estimate of the state as the belief gives one, and the delayed policy imitates a target that
-  asks less of its belief (the shipped teachers have none);
+  asks less of its belief (docs/experts.md marks the shipped teachers trained so);
 * the reference's quirks are not copied: episodes are reset with distinct seeds, and the executed
   action is the delayed policy's own.
 """
