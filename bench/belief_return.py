@@ -36,7 +36,8 @@ def main() -> None:
         type=Path,
         nargs="+",
         default=None,
-        help="teacher policy folders [default: each expert's own]",
+        help="teacher policy folders [default: each expert's own, named in its run's config.json; "
+        "give them for a shipped expert]",
     )
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument(
@@ -94,10 +95,10 @@ def main() -> None:
         expert = load_policy(folder)
         if expert.spec.belief is None:
             raise SystemExit(f"{folder}: this policy has no belief of its own (head belief or none)")
-        config = json.loads((folder.parent / "config.json").read_text())
         env_id, delay = expert.spec.env_id, expert.spec.delay
         own = evaluate(expert, env_id, delay, args.episodes, seed_set)
-        for teacher_dir in args.teachers or [Path(config["teacher"])]:
+        teachers = args.teachers or [Path(json.loads((folder.parent / "config.json").read_text())["teacher"])]
+        for teacher_dir in teachers:
             teacher = load_policy(teacher_dir)
             row = {"policy": str(folder), "teacher": str(teacher_dir), "env_id": env_id, "delay": delay,
                    "belief": expert.spec.belief, "expert": {"mean": own.mean, "std": own.std}}  # fmt: skip
