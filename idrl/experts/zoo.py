@@ -425,7 +425,8 @@ def report(
         "and results/bench-belief-return-noisy-teacher.md a teacher trained on such noise (`--state-noise`)",
         "on that belief: the test of distilling from a teacher that asks less of the belief.",
         "results/bench-teacher-noise-d25.md does the same for the HalfCheetah-v4 D=25 belief, whose error is",
-        "larger.",
+        "larger, and results/bench-belief-return-tnoise.md sets the shipped HalfCheetah-v4 D=10 and D=25",
+        "experts beside their state-noise teacher acting on their own beliefs.",
         "",
     ]
     shelf = list_teachers(teachers)
