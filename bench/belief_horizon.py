@@ -33,8 +33,8 @@ def main() -> None:
         "--kinds",
         nargs="+",
         default=["rollout"],
-        choices=["rollout", "direct"],
-        help="belief models (a direct one trains on the whole window: --horizons apply to rollout only)",
+        choices=["rollout", "direct", "transformer"],
+        help="belief models (direct and transformer ones train on the whole window: --horizons apply to rollout only)",
     )
     parser.add_argument(
         "--hidden",

@@ -27,6 +27,19 @@ def _command_line() -> str:
 results_option = click.option(
     "--results", "results_dir", type=click.Path(file_okay=False), default="results", show_default=True
 )
+
+
+def _widths(_ctx: click.Context, _param: click.Parameter, value: str) -> tuple[int, ...]:
+    """'256,256' -> (256, 256): layer widths, each at least 1."""
+    try:
+        widths = tuple(int(w) for w in value.split(","))
+    except ValueError:
+        widths = ()
+    if not widths or min(widths) < 1:
+        raise click.BadParameter(f"{value!r} is not a list of layer widths such as 256,256")
+    return widths
+
+
 threads_option = click.option(
     "--threads", type=int, default=1, show_default=True, help="Torch threads (1 is fastest here)."
 )
@@ -264,9 +277,13 @@ def expert_teacher(
 @click.option("--delay", type=int, required=True, help="Constant observation delay D (steps).")
 @click.option("--steps", type=int, default=200_000, show_default=True, help="VDPO environment steps.")
 @click.option(
-    "--belief", type=click.Choice(["head", "rollout", "direct"]), default="head", show_default=True,
-    help="The belief of the current state: an MLP head on the policy, a one-step model rolled out, or "
-    "one network predicting the window at once.",
+    "--belief", type=click.Choice(["head", "rollout", "direct", "transformer"]), default="head", show_default=True,
+    help="The belief of the current state: an MLP head on the policy, a one-step model rolled out, "
+    "one network predicting the window at once, or the reference's causal transformer (for a GPU).",
+)  # fmt: skip
+@click.option(
+    "--belief-hidden", default="256,256", show_default=True, metavar="W,W,...", callback=_widths,
+    help="The belief model's layer widths (transformer: one width per block; the reference's: 256,256,256).",
 )  # fmt: skip
 @click.option(
     "--belief-horizon", type=int, default=1, show_default=True,
@@ -296,7 +313,8 @@ def expert_teacher(
 )  # fmt: skip
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def expert_train(
-    env_id: str, delay: int, steps: int, belief: str, belief_horizon: int, teacher_steps: int | None,
+    env_id: str, delay: int, steps: int, belief: str, belief_hidden: tuple[int, ...], belief_horizon: int,
+    teacher_steps: int | None,
     teacher_noise: float, seed: int, eval_every: int, stop_at: str | None, threads: int, root: str,
     resume: bool, ship: bool, quiet: bool,
 ) -> None:  # fmt: skip
@@ -313,6 +331,7 @@ def expert_train(
                             threads=threads, state_noise=teacher_noise)  # fmt: skip
     config = VDPOConfig(env_id=env_id, delay=delay, teacher="", steps=steps, seed=seed, eval_every=eval_every,
                         threads=threads, belief=belief, belief_horizon=belief_horizon,
+                        belief_hidden=belief_hidden,
                         stop_at=stop_at_target(stop_at, env_id, delay))  # fmt: skip
     run_dir, result = train_expert(teacher, config, Path(root), resume=resume, progress=not quiet)
     reached = f" (reached --stop-at {result['stop_at']:.2f})" if result.get("reached_stop_at") else ""

@@ -172,27 +172,87 @@ class RolloutBelief(Belief):
         return torch.stack(predicted, -2)
 
 
-class DirectBelief(Belief):
-    """One MLP predicting the whole window at once from x_t, s_{t-D+k} = s_{t-D} + sigma_k * f(x_t)_k,
-    sigma_k the std of the true k-step changes: no model is applied to its own output, so no error
-    compounds over the D steps (the simulator is deterministic: s_t is a function of x_t)."""
+class OffsetBelief(Belief):
+    """A belief that predicts the window as offsets from s_{t-D}, s_{t-D+k} = s_{t-D} + sigma_k * f(x_t)_k,
+    sigma_k the std of the true k-step changes, all D at once: no model is applied to its own output,
+    so no error compounds over the D steps. Subclasses say what f is (`offsets`)."""
 
-    def __init__(self, state_dim: int, act_dim: int, delay: int, hidden: tuple[int, ...]) -> None:
+    def __init__(self, state_dim: int, delay: int) -> None:
         super().__init__(state_dim, delay)
-        self.net = mlp(state_dim + delay * act_dim, delay * state_dim, hidden)
         self.register_buffer("offset_std", torch.ones(delay, state_dim))
 
     def _fit_steps(self, path: torch.Tensor, floor: float) -> None:
         self.offset_std.copy_((path[:, 1:] - path[:, :1]).std(0).clamp_min(floor))
 
+    def offsets(self, state: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """f(x_t) from s_{t-D} (..., S) and a_{t-D..t-1} (..., D, A): shape (..., D, S)."""
+        raise NotImplementedError
+
     def predict(self, x: torch.Tensor, steps: int | None = None) -> torch.Tensor:
         state, actions = split_augmented(x, self.state_dim, self.delay)
-        flat = torch.cat([self.normalise(state), actions.flatten(-2)], -1)
-        offsets = self.net(flat).unflatten(-1, (self.delay, self.state_dim)) * self.offset_std
+        offsets = self.offsets(state, actions) * self.offset_std
         return (state[..., None, :] + offsets)[..., : self.delay if steps is None else steps, :]
 
 
-BELIEFS: dict[str, type[Belief]] = {"rollout": RolloutBelief, "direct": DirectBelief}  # by spec name
+class DirectBelief(OffsetBelief):
+    """One MLP predicting the whole window at once from x_t (the simulator is deterministic: s_t is a
+    function of x_t)."""
+
+    def __init__(self, state_dim: int, act_dim: int, delay: int, hidden: tuple[int, ...]) -> None:
+        super().__init__(state_dim, delay)
+        self.net = mlp(state_dim + delay * act_dim, delay * state_dim, hidden)
+
+    def offsets(self, state: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        flat = torch.cat([self.normalise(state), actions.flatten(-2)], -1)
+        return self.net(flat).unflatten(-1, (self.delay, self.state_dim))
+
+
+class TransformerBelief(OffsetBelief):
+    """The reference VDPO's belief: a causal transformer over D tokens, token k embedding
+    (s_{t-D}, a_{t-D+k}) plus a learned embedding of k; position k sees a_{t-D..t-D+k} only and
+    predicts s_{t-D+k+1}. `hidden` = (E,) * L: width E, L pre-LayerNorm blocks of one attention head
+    and a GELU MLP of width E (the reference: 256 x 3).
+
+    It departs from the reference in three ways: it predicts offsets from s_{t-D} in each step's
+    units, as `DirectBelief`; the policy sees its predicted s_t (not its last embedding), as with the
+    other beliefs; and it has no dropout (the reference's 0.1 would make the belief noisy as the
+    policy acts, the actor being in training mode while it collects). On a CPU it is far slower than
+    the MLP beliefs (results/bench-belief-transformer.md).
+    """
+
+    def __init__(self, state_dim: int, act_dim: int, delay: int, hidden: tuple[int, ...]) -> None:
+        super().__init__(state_dim, delay)
+        if not hidden or len(set(hidden)) != 1:
+            raise ValueError(f"a transformer belief needs (width,) * layers, not {hidden}")
+        width = hidden[0]
+        self.state_embedding, self.action_embedding = nn.Linear(state_dim, width), nn.Linear(act_dim, width)
+        self.token = nn.Linear(2 * width, width)
+        self.time_embedding = nn.Embedding(delay, width)
+        self.in_norm, self.out_norm = nn.LayerNorm(width), nn.LayerNorm(width)
+        block = nn.TransformerEncoderLayer(
+            width, 1, dim_feedforward=width, dropout=0.0, activation="gelu", batch_first=True, norm_first=True
+        )
+        self.blocks = nn.TransformerEncoder(block, len(hidden), enable_nested_tensor=False)
+        self.decoder = nn.Linear(width, state_dim)
+        self.register_buffer(
+            "causal", nn.Transformer.generate_square_subsequent_mask(delay), persistent=False
+        )
+
+    def offsets(self, state: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        lead = state.shape[:-1]
+        state, actions = state.reshape(-1, self.state_dim), actions.reshape(-1, *actions.shape[-2:])
+        embedded = self.state_embedding(self.normalise(state))[:, None].expand(-1, self.delay, -1)
+        tokens = self.token(torch.cat([embedded, self.action_embedding(actions)], -1))
+        tokens = self.in_norm(tokens + self.time_embedding.weight)
+        out = self.out_norm(self.blocks(tokens, mask=self.causal, is_causal=True))
+        return self.decoder(out).reshape(*lead, self.delay, self.state_dim)
+
+
+BELIEFS: dict[str, type[Belief]] = {  # by spec name
+    "rollout": RolloutBelief,
+    "direct": DirectBelief,
+    "transformer": TransformerBelief,
+}
 
 
 class BeliefActor(SquashedGaussianActor):

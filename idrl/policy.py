@@ -89,8 +89,9 @@ class PolicySpec:
     obs_std: tuple[float, ...] | None = None
     obs_clip: float = 10.0
     # A belief the actor computes from its augmented input (`idrl.nets.BeliefActor`): "rollout",
-    # a one-step dynamics model of `belief_hidden` rolled over the pending actions, or "direct", one
-    # MLP of `belief_hidden` predicting the window at once (`idrl.nets.BELIEFS`); None: plain actor.
+    # a one-step dynamics model of `belief_hidden` rolled over the pending actions, "direct", one
+    # MLP of `belief_hidden` predicting the window at once, or "transformer", a causal transformer of
+    # `belief_hidden` blocks (`idrl.nets.BELIEFS`); None: plain actor.
     belief: str | None = None
     belief_hidden: tuple[int, ...] = ()
 

@@ -22,7 +22,7 @@ from idrl.experts import zoo
 from idrl.experts.paper import stop_at_target
 from idrl.experts.teacher import TeacherConfig, actor_spec
 from idrl.experts.vdpo import VDPOConfig, gaussian_kl, train_expert, train_vdpo
-from idrl.nets import BeliefActor, DirectBelief, RolloutBelief
+from idrl.nets import BeliefActor, DirectBelief, RolloutBelief, TransformerBelief
 from idrl.policy import ActorPolicy, load_policy, save_policy
 from idrl.train import loop as loop_module
 
@@ -74,7 +74,7 @@ def test_distillation_brings_the_student_to_the_teacher(teacher: Path, tmp_path:
     )
 
 
-@pytest.mark.parametrize("belief", ["rollout", "direct"])
+@pytest.mark.parametrize("belief", ["rollout", "direct", "transformer"])
 def test_an_own_belief_learns_the_dynamics_and_ships_inside_the_policy(
     teacher: Path, tmp_path: Path, belief: str
 ) -> None:
@@ -138,7 +138,34 @@ def test_the_direct_belief_predicts_offsets_from_the_delayed_state_and_trains_on
         assert torch.equal(belief.predict(x), x[:, None, :3].expand(64, 4, 3))  # no offset: s_{t-D}
 
 
-@pytest.mark.parametrize("belief", ["head", "rollout", "direct"])
+def test_the_transformer_belief_is_causal_and_predicts_offsets_from_the_delayed_state(
+    teacher: Path, tmp_path: Path
+) -> None:
+    torch.manual_seed(0)
+    belief = TransformerBelief(state_dim=3, act_dim=1, delay=4, hidden=(16, 16))
+    x = torch.randn(64, 3 + 4)
+    belief.fit_scale(x, torch.randn(64, 4 * 3))
+    with torch.no_grad():
+        predicted = belief.predict(x)
+        assert predicted.shape == (64, 4, 3) and belief.predict(x[0]).shape == (4, 3)
+        torch.testing.assert_close(belief.predict(x[:1])[0], predicted[0])  # rows are independent
+        later = x.clone()
+        later[:, 3 + 2 :] += 1.0  # a_{t-D+2}, a_{t-D+3} changed: steps 1 and 2 cannot see them
+        moved = belief.predict(later)
+        assert torch.equal(moved[:, :2], predicted[:, :2]) and not torch.allclose(
+            moved[:, 2:], predicted[:, 2:]
+        )
+        torch.nn.init.zeros_(belief.decoder.weight)
+        torch.nn.init.zeros_(belief.decoder.bias)
+        assert torch.equal(belief.predict(x), x[:, None, :3].expand(64, 4, 3))  # no offset: s_{t-D}
+    with pytest.raises(IdrlError, match="one width per block"):
+        config = replace(tiny(teacher, 400, belief="transformer"), belief_hidden=(32, 16))
+        train_vdpo(config, tmp_path / "x", progress=False)
+    line = zoo.train_command(json.loads(json.dumps(asdict(replace(config, belief_hidden=(16, 16, 16))))))
+    assert "--belief transformer --belief-hidden 16,16,16" in line
+
+
+@pytest.mark.parametrize("belief", ["head", "rollout", "direct", "transformer"])
 def test_resume_repeats_the_run_exactly(teacher: Path, tmp_path: Path, belief: str) -> None:
     train_vdpo(tiny(teacher, 800, belief=belief), tmp_path / "straight", progress=False)
     train_vdpo(tiny(teacher, 400, belief=belief), tmp_path / "resumed", progress=False)

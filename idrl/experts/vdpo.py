@@ -9,15 +9,16 @@ This implementation, and where it departs from the reference code (see docs/expe
 
 * the reference policy is the shipped SAC teacher, trained once per task and shared by all delays,
   so a delayed expert costs a distillation, not a new RL run;
-* the belief is not the reference's 3-layer transformer but one of three lighter models
-  (`VDPOConfig.belief`): ``head``, an MLP head on the policy's trunk predicting s_{t-D+1}, ..., s_t
+* the belief (`VDPOConfig.belief`) is the reference's causal transformer (``transformer``,
+  `idrl.nets.TransformerBelief`, `belief_hidden` (256, 256, 256) for the reference's size), or one of
+  three lighter models, far cheaper on a CPU: ``head``, an MLP head on the policy's trunk predicting s_{t-D+1}, ..., s_t
   (MSE), trained jointly with the policy on KL + belief loss (enough for InvertedPendulum and
   Hopper); ``rollout``, a one-step dynamics model rolled over the pending actions
   (`idrl.nets.RolloutBelief`, trained on its errors over the first `belief_horizon` steps of
   the window, one by default: results/bench-belief-horizon.md weighs the cost of longer horizons
   against their error); or ``direct``, one MLP predicting the whole window from x_t
   (`idrl.nets.DirectBelief`, trained on all D steps, nothing compounds; results/bench-belief-direct.md
-  measures it against the rollout model on HalfCheetah D=10). The last two are part of
+  measures it against the rollout model on HalfCheetah D=10). All but the head are part of
   the exported actor: it sees their predicted s_t beside x_t, and, as the reference's transformer,
   only their own loss trains them;
 * the policy loss is the closed-form KL(pi_D(.|x_t) || pi_teacher(.|s_t)) between the pre-tanh
@@ -68,8 +69,11 @@ class VDPOConfig:
     batch_size: int = 256
     update_every: int = 1_000
     updates: int = 1_000
-    belief: str = "head"  # "head", "rollout" or "direct" (see the module docstring)
-    belief_hidden: tuple[int, ...] = (256, 256)  # the rollout or direct model's layers
+    belief: str = "head"  # "head", "rollout", "direct" or "transformer" (see the module docstring)
+    belief_hidden: tuple[int, ...] = (
+        256,
+        256,
+    )  # the belief model's layers (transformer: one width per block)
     belief_horizon: int = 1  # the rollout steps its loss trains on (1: one-step errors; up to D)
     belief_weight: float = 1.0
     belief_scale_rows: int = 20_000  # rows drawn to set the rollout or direct model's scales each round
@@ -94,7 +98,7 @@ class VDPOAgent:
     def __init__(self, config: VDPOConfig, teacher: ActorPolicy, spec: PolicySpec, obs_dim: int) -> None:
         self.config, self.teacher, self.spec, self.obs_dim = config, teacher.actor, spec, obs_dim
         self.actor = ActorPolicy.build(spec).actor.train()
-        # the head belief is a training aid only; the rollout and direct beliefs are part of the exported actor
+        # the head belief is a training aid only; the others are part of the exported actor
         self.belief_head = (
             nn.Linear(config.hidden[-1], max(config.delay, 1) * obs_dim) if config.belief == "head" else None
         )
@@ -181,6 +185,8 @@ def vdpo_loop(config: VDPOConfig) -> LoopConfig:
         raise IdrlError(f"unknown belief {config.belief!r}; choose head, {', '.join(BELIEFS)}")
     if config.belief != "head" and config.delay < 1:
         raise IdrlError(f"the {config.belief} belief needs a delay of at least 1")
+    if config.belief == "transformer" and len(set(config.belief_hidden)) != 1:
+        raise IdrlError("--belief-hidden of the transformer belief is one width per block, e.g. 256,256,256")
     if config.belief == "rollout" and not 1 <= config.belief_horizon <= config.delay:
         raise IdrlError(f"--belief-horizon must lie in 1..{config.delay} (the delay)")
     if config.belief != "rollout" and config.belief_horizon != 1:

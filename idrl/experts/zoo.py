@@ -200,10 +200,12 @@ def train_command(config: dict[str, Any]) -> str:
 
     parts = [f"idrl expert train --env {config['env_id']} --delay {config['delay']}",
              f"--steps {config['steps']} --seed {config['seed']}"]  # fmt: skip
-    for key in ("belief", "belief_horizon", "eval_every", "stop_at"):
+    for key in ("belief", "belief_hidden", "belief_horizon", "eval_every", "stop_at"):
         default = getattr(VDPOConfig, key)
-        if config.get(key, default) != default:
-            parts.append(f"--{key.replace('_', '-')} {config[key]}")
+        value = config.get(key, default)
+        if (tuple(value) if isinstance(value, list) else value) != default:
+            shown = ",".join(map(str, value)) if isinstance(value, list | tuple) else value
+            parts.append(f"--{key.replace('_', '-')} {shown}")
     teacher_config = Path(config["teacher"]).parent / "config.json" if config.get("teacher") else None
     if teacher_config and teacher_config.exists():
         teacher = json.loads(teacher_config.read_text())
