@@ -114,7 +114,9 @@ def test_the_belief_horizon_trains_on_that_many_steps_of_the_rollout(teacher: Pa
             config = replace(tiny(teacher, 400, belief=belief), belief_horizon=2)
             train_vdpo(config, tmp_path / "x", progress=False)
     config = replace(tiny(teacher, 400, belief="rollout"), belief_horizon=2)
-    assert "--belief rollout --belief-horizon 2" in zoo.train_command(json.loads(json.dumps(asdict(config))))
+    assert "--belief rollout --belief-hidden 32,32 --belief-horizon 2" in zoo.train_command(
+        json.loads(json.dumps(asdict(config)))
+    )
     shutil.copytree(teacher.parent, tmp_path / "runs" / "pendulum-v1" / "teacher-s0")  # finished: not trained
     run_dir, _ = train_expert(TeacherConfig(env_id="Pendulum-v1"), config, tmp_path / "runs", progress=False)
     assert run_dir.name == "vdpo-rollout-h2-d2-s0"
@@ -188,7 +190,8 @@ def test_a_target_ends_the_run_at_the_first_evaluation_that_reaches_it(teacher: 
     assert "stop_at" not in json.loads((tmp_path / "straight" / "result.json").read_text())
     config = json.loads((run / "config.json").read_text())
     line = (
-        "idrl expert train --env Pendulum-v1 --delay 2 --steps 1200 --seed 0 --eval-every 400 --stop-at 1.0"
+        "idrl expert train --env Pendulum-v1 --delay 2 --steps 1200 --seed 0 --belief-hidden 32,32 --eval-every 400 "
+        "--stop-at 1.0"
     )
     assert zoo.train_command(config) == line
     # a teacher trained on a budget other than the task's is named, so that the line repeats it
