@@ -295,7 +295,7 @@ def expert_teacher(
 )  # fmt: skip
 @click.option(
     "--teacher-noise", type=click.FloatRange(min=0), default=0.0, show_default=True,
-    help="Distil from a teacher trained with this --state-noise (trained here: no shipped teacher has one).",
+    help="Distil from a teacher trained with this --state-noise (a shipped one with it, else trained here).",
 )  # fmt: skip
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--eval-every", type=int, default=10_000, show_default=True)
