@@ -428,7 +428,8 @@ def report(
         "on that belief: the test of distilling from a teacher that asks less of the belief.",
         "results/bench-teacher-noise-d25.md does the same for the HalfCheetah-v4 D=25 belief, whose error is",
         "larger, and results/bench-belief-return-tnoise.md sets the shipped HalfCheetah-v4 D=10 and D=25",
-        "experts beside their state-noise teacher acting on their own beliefs.",
+        "experts beside their state-noise teacher acting on their own beliefs; results/bench-belief-transformer.md",
+        "trains the reference's transformer belief (`--belief transformer`) beside the MLP ones on the same rows.",
         "",
     ]
     shelf = list_teachers(teachers)
