@@ -40,6 +40,9 @@ def _widths(_ctx: click.Context, _param: click.Parameter, value: str) -> tuple[i
     return widths
 
 
+device_option = click.option(
+    "--device", default="auto", show_default=True, help="auto (CUDA if available), cpu or cuda."
+)
 threads_option = click.option(
     "--threads", type=int, default=1, show_default=True, help="Torch threads (1 is fastest here)."
 )
@@ -108,7 +111,7 @@ def collect(quiet: bool, **options: object) -> None:
 @click.option(
     "--aux-delay", type=int, default=0, show_default=True, help="tau of AD-SAC (0: the true state)."
 )
-@click.option("--device", default="auto", show_default=True, help="auto (CUDA if available), cpu or cuda.")
+@device_option
 @click.option("--bf16", is_flag=True, help="bfloat16 autocast of the updates (parameters stay float32).")
 @click.option("--eval-every", type=int, default=None, help="[default: 5,000; airl 50,000]")
 @threads_option
@@ -304,6 +307,7 @@ def expert_teacher(
     help="Finish at the first validation return this high ('paper': the paper's expert for the task and delay).",
 )  # fmt: skip
 @threads_option
+@device_option
 @click.option("--root", type=click.Path(file_okay=False), default="runs/experts", show_default=True)
 @click.option("--resume", is_flag=True, help="Continue stopped runs from their checkpoints.")
 @click.option(
@@ -315,7 +319,7 @@ def expert_teacher(
 def expert_train(
     env_id: str, delay: int, steps: int, belief: str, belief_hidden: tuple[int, ...], belief_horizon: int,
     teacher_steps: int | None,
-    teacher_noise: float, seed: int, eval_every: int, stop_at: str | None, threads: int, root: str,
+    teacher_noise: float, seed: int, eval_every: int, stop_at: str | None, threads: int, device: str, root: str,
     resume: bool, ship: bool, quiet: bool,
 ) -> None:  # fmt: skip
     """Train the task's teacher (once, shared by all delays) and the VDPO expert for DELAY."""
@@ -331,7 +335,7 @@ def expert_train(
                             threads=threads, state_noise=teacher_noise)  # fmt: skip
     config = VDPOConfig(env_id=env_id, delay=delay, teacher="", steps=steps, seed=seed, eval_every=eval_every,
                         threads=threads, belief=belief, belief_horizon=belief_horizon,
-                        belief_hidden=belief_hidden,
+                        belief_hidden=belief_hidden, device=device,
                         stop_at=stop_at_target(stop_at, env_id, delay))  # fmt: skip
     run_dir, result = train_expert(teacher, config, Path(root), resume=resume, progress=not quiet)
     reached = f" (reached --stop-at {result['stop_at']:.2f})" if result.get("reached_stop_at") else ""

@@ -167,6 +167,13 @@ def test_the_transformer_belief_is_causal_and_predicts_offsets_from_the_delayed_
     assert "--belief transformer --belief-hidden 16,16,16" in line
 
 
+@pytest.mark.skipif(torch.cuda.is_available(), reason="the refusal of a device that is not there")
+def test_a_missing_device_is_refused_before_anything_runs(teacher: Path, tmp_path: Path) -> None:
+    with pytest.raises(IdrlError, match="no CUDA device"):
+        train_vdpo(replace(tiny(teacher, 400), device="cuda"), tmp_path / "x", progress=False)
+    assert not (tmp_path / "x").exists()
+
+
 @pytest.mark.parametrize("belief", ["head", "rollout", "direct", "transformer"])
 def test_resume_repeats_the_run_exactly(teacher: Path, tmp_path: Path, belief: str) -> None:
     train_vdpo(tiny(teacher, 800, belief=belief), tmp_path / "straight", progress=False)

@@ -28,6 +28,8 @@ This implementation, and where it departs from the reference code (see docs/expe
   its actor acts and learns on s + noise, its critics on the true s, so that it acts well on an
   estimate of the state as the belief gives one, and the delayed policy imitates a target that
   asks less of its belief (docs/experts.md marks the shipped teachers trained so);
+* the networks run on `VDPOConfig.device` (``--device``; CUDA untested here, no GPU was lent; a run
+  resumes exactly on the CPU, where torch's generator is checkpointed), the environment on the CPU;
 * the reference's quirks are not copied: episodes are reset with distinct seeds, and the executed
   action is the delayed policy's own.
 """
@@ -44,6 +46,7 @@ import torch
 from torch import nn
 
 from idrl.delay import augmented_space, check_delay
+from idrl.device import resolve_device
 from idrl.envs import task_spaces
 from idrl.errors import IdrlError
 from idrl.experts.teacher import TeacherConfig, actor_spec, teacher_loop, train_teacher
@@ -82,6 +85,7 @@ class VDPOConfig:
     checkpoint_every: int = 20_000
     threads: int = 1
     stop_at: float | None = None  # finish once the validation return reaches this (e.g. the paper's expert)
+    device: str = "auto"  # "auto": CUDA when available, else the CPU (the transformer belief wants a GPU)
 
 
 def gaussian_kl(
@@ -95,12 +99,17 @@ def gaussian_kl(
 class VDPOAgent:
     """Collects with the delayed policy, distils the teacher into it every `update_every` steps."""
 
-    def __init__(self, config: VDPOConfig, teacher: ActorPolicy, spec: PolicySpec, obs_dim: int) -> None:
-        self.config, self.teacher, self.spec, self.obs_dim = config, teacher.actor, spec, obs_dim
-        self.actor = ActorPolicy.build(spec).actor.train()
+    def __init__(
+        self, config: VDPOConfig, teacher: ActorPolicy, spec: PolicySpec, obs_dim: int, device: torch.device
+    ) -> None:
+        self.config, self.spec, self.obs_dim, self.device = config, spec, obs_dim, device
+        self.teacher = copy.deepcopy(teacher.actor).to(device)
+        self.actor = ActorPolicy.build(spec).actor.train().to(device)
         # the head belief is a training aid only; the others are part of the exported actor
         self.belief_head = (
-            nn.Linear(config.hidden[-1], max(config.delay, 1) * obs_dim) if config.belief == "head" else None
+            nn.Linear(config.hidden[-1], max(config.delay, 1) * obs_dim).to(device)
+            if config.belief == "head"
+            else None
         )
         params = [*self.actor.parameters(), *(self.belief_head.parameters() if self.belief_head else ())]
         self.opt = torch.optim.Adam(params, lr=config.lr, fused=True)
@@ -116,7 +125,8 @@ class VDPOAgent:
 
     def act(self, obs: np.ndarray, step: int, rng: np.random.Generator) -> np.ndarray:
         with torch.no_grad():
-            return self.actor.sample(torch.as_tensor(obs[None], dtype=torch.float32))[0][0].numpy()
+            x = torch.as_tensor(obs[None], dtype=torch.float32, device=self.device)
+            return self.actor.sample(x)[0][0].cpu().numpy()
 
     def observe(self, step: EnvStep) -> None:
         t, delay = len(self._states) - 1, max(self.config.delay, 1)
@@ -133,7 +143,7 @@ class VDPOAgent:
             self._set_belief_scale(rng)
         for _ in range(cfg.updates):
             idx = rng.integers(0, self.size, size=cfg.batch_size)
-            x, target = torch.from_numpy(self.x[idx]), torch.from_numpy(self.targets[idx])
+            x, target = (torch.from_numpy(a[idx]).to(self.device) for a in (self.x, self.targets))
             true_state = target[:, -self.obs_dim :]  # s_t
             with torch.no_grad():
                 mean_t, log_std_t = self.teacher.distribution_params(true_state)
@@ -141,7 +151,7 @@ class VDPOAgent:
                 with torch.no_grad():
                     predicted = self.actor.belief.predict(x)[:, -1]  # s_t as the policy will see it
                 features = self.actor.features_given(x, predicted)
-                horizon = cfg.belief_horizon if cfg.belief == "rollout" else None  # direct: the window
+                horizon = cfg.belief_horizon if cfg.belief == "rollout" else None  # the others: the window
                 belief = self.actor.belief.loss(x, target, horizon)
             else:
                 features = self.actor.features(x)
@@ -155,10 +165,12 @@ class VDPOAgent:
     def _set_belief_scale(self, rng: np.random.Generator) -> None:
         """The belief model's scales from a sample of the data so far (it grows as the policy improves)."""
         idx = rng.integers(0, self.size, size=min(self.size, self.config.belief_scale_rows))
-        self.actor.belief.fit_scale(torch.from_numpy(self.x[idx]), torch.from_numpy(self.targets[idx]))
+        self.actor.belief.fit_scale(
+            *(torch.from_numpy(a[idx]).to(self.device) for a in (self.x, self.targets))
+        )
 
     def policy(self) -> ActorPolicy:
-        return ActorPolicy(self.spec, copy.deepcopy(self.actor))
+        return ActorPolicy(self.spec, copy.deepcopy(self.actor).cpu())
 
     def state_dict(self) -> dict[str, object]:
         return {
@@ -191,6 +203,7 @@ def vdpo_loop(config: VDPOConfig) -> LoopConfig:
         raise IdrlError(f"--belief-horizon must lie in 1..{config.delay} (the delay)")
     if config.belief != "rollout" and config.belief_horizon != 1:
         raise IdrlError("--belief-horizon applies to the rollout belief only: add --belief rollout")
+    resolve_device(config.device)
     return LoopConfig(
         env_id=config.env_id, delay=config.delay, observation="augmented", pre_actions="zeros", steps=config.steps,
         seed=config.seed, eval_every=config.eval_every, eval_episodes=config.eval_episodes,
@@ -217,7 +230,7 @@ def train_vdpo(config: VDPOConfig, run_dir: Path, resume: bool = False, progress
         "vdpo", config.env_id, config.delay, "augmented", space.shape[0], act_dim, config.hidden, low, high,
         belief=config.belief if own else None, belief_hidden=config.belief_hidden if own else (),
     )  # fmt: skip
-    agent = VDPOAgent(config, teacher, spec, obs_dim)
+    agent = VDPOAgent(config, teacher, spec, obs_dim, resolve_device(config.device))
     return run_loop(agent, loop, run_dir, resume, progress, desc=f"vdpo {config.env_id} D={config.delay}")
 
 

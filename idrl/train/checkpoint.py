@@ -25,7 +25,7 @@ def save_checkpoint(state: dict[str, object], path: Path) -> None:
 
 def load_checkpoint(path: Path) -> dict[str, object]:
     try:
-        return torch.load(path, weights_only=True)
+        return torch.load(path, weights_only=True, map_location="cpu")  # modules and optimisers move it back
     except (OSError, RuntimeError, EOFError) as err:
         raise IdrlError(f"cannot read the checkpoint {path} ({err}); start afresh without --resume") from None
 

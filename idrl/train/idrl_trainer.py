@@ -32,6 +32,7 @@ import torch
 from idrl.data.loader import DelayedDataset, load_dataset
 from idrl.data.samplers import AugmentedBatch, AugmentedSampler, DelayedSampler
 from idrl.delay import DelayLine, augmented_space, check_delay
+from idrl.device import resolve_device
 from idrl.envs import TASKS, task_spaces
 from idrl.errors import IdrlError
 from idrl.experts.teacher import actor_spec
@@ -217,17 +218,6 @@ class IDRLAgent:
         self.disc.opt.load_state_dict(state["disc_optim"])
         self.replay.load_state_dict(state["replay"])
         self.expert.rng.bit_generator.state = state["expert_rng"]
-
-
-def resolve_device(name: str) -> torch.device:
-    """`--device`: "auto" (CUDA if available, else CPU), "cpu" or "cuda"; `IdrlError` if unusable."""
-    if name == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    if name == "cuda" and not torch.cuda.is_available():
-        raise IdrlError("--device cuda: no CUDA device is visible to torch; use --device cpu")
-    if name not in ("cpu", "cuda"):
-        raise IdrlError(f"--device must be auto, cpu or cuda, got {name!r}")
-    return torch.device(name)
 
 
 def make_agent(
