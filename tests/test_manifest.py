@@ -76,6 +76,11 @@ def test_a_shipped_expert_gets_its_standard_dataset_entry_once(tmp_path: Path) -
     write_manifest([replace(entry, checksum="sha256:1")], manifest)
     again, added = add_standard("Hopper-v4", 5, manifest)
     assert not added and again.checksum == "sha256:1" and len(read_manifest(manifest)) == 1
+    for env_id, delay in (("HalfCheetah-v4", 25), ("InvertedPendulum-v4", 10), ("HalfCheetah-v4", 10)):
+        add_standard(env_id, delay, manifest)  # listed by task and delay, not in the order shipped
+    assert [(e.env_id, e.delay) for e in read_manifest(manifest)] == [
+        ("InvertedPendulum-v4", 10), ("Hopper-v4", 5), ("HalfCheetah-v4", 10), ("HalfCheetah-v4", 25)
+    ]  # fmt: skip
 
 
 def test_make_names_the_software_a_differing_dataset_was_made_with(

@@ -69,10 +69,16 @@ def read_manifest(path: Path | None = None) -> list[ManifestEntry]:
 
 
 def write_manifest(entries: list[ManifestEntry], path: Path | None = None) -> None:
+    """Write the manifest atomically, its entries in the order of the tasks (`idrl.envs.TASKS`) and
+    delays, whatever order they were shipped in."""
     from dataclasses import asdict
 
+    from idrl.envs import TASKS
+
+    order = {env_id: i for i, env_id in enumerate(TASKS)}
     path = path or MANIFEST
     tmp = path.with_name(f".{path.name}.tmp")
+    entries = sorted(entries, key=lambda e: (order.get(e.env_id, len(order)), e.env_id, e.delay, e.id))
     rows = [{**asdict(e), "command": e.command or f"idrl datasets make {e.id}"} for e in entries]
     tmp.write_text(json.dumps({"format": 1, "datasets": rows}, indent=2) + "\n")
     tmp.replace(path)
