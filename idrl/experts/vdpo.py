@@ -73,10 +73,8 @@ class VDPOConfig:
     update_every: int = 1_000
     updates: int = 1_000
     belief: str = "head"  # "head", "rollout", "direct" or "transformer" (see the module docstring)
-    belief_hidden: tuple[int, ...] = (
-        256,
-        256,
-    )  # the belief model's layers (transformer: one width per block)
+    # the belief model's layer widths (transformer: one per block)
+    belief_hidden: tuple[int, ...] = (256, 256)
     belief_horizon: int = 1  # the rollout steps its loss trains on (1: one-step errors; up to D)
     belief_weight: float = 1.0
     belief_scale_rows: int = 20_000  # rows drawn to set the rollout or direct model's scales each round
