@@ -5,6 +5,7 @@ Bad input ends with one line on stderr (``idrl: error: ...``) and exit code 2, n
 
 from __future__ import annotations
 
+import re
 import shlex
 import sys
 from pathlib import Path
@@ -38,6 +39,24 @@ def _widths(_ctx: click.Context, _param: click.Parameter, value: str) -> tuple[i
     if not widths or min(widths) < 1:
         raise click.BadParameter(f"{value!r} is not a list of layer widths such as 256,256")
     return widths
+
+
+_DURATION = re.compile(r"(?:(\d+(?:\.\d*)?)h)?(?:(\d+(?:\.\d*)?)m)?(?:(\d+(?:\.\d*)?)s?)?")
+
+
+def _duration(_ctx: click.Context, _param: click.Parameter, value: str | None) -> float | None:
+    """'2h30m', '90m', '5400s', '5400' or a batch job's '2:30:00' -> seconds (positive)."""
+    if value is None:
+        return None
+    parts, match = value.strip().split(":"), _DURATION.fullmatch(value.strip())
+    seconds = None
+    if len(parts) in (2, 3) and all(p.isdigit() for p in parts):  # [H:]MM:SS
+        seconds = float(sum(int(p) * 60**k for k, p in enumerate(reversed(parts))))
+    elif match and any(match.groups()):
+        seconds = sum(float(g or 0) * k for g, k in zip(match.groups(), (3600, 60, 1), strict=True))
+    if not seconds:
+        raise click.BadParameter(f"{value!r} is not a positive duration such as 2h30m, 90m, 5400 or 2:30:00")
+    return seconds
 
 
 device_option = click.option(
@@ -523,10 +542,22 @@ def datasets_check(dataset: str, root: str | None) -> None:
 )
 @click.option("--address", default=None, help="Ray: join this cluster instead of starting one.")
 @click.option("--retries", type=int, default=1, show_default=True, help="Reruns of a crashed cell.")
+@click.option(
+    "--time-limit",
+    callback=_duration,
+    help="Start only cells that fit in it; stop the rest at it, checkpointed (2h30m, 90m, 2:30:00).",
+)
 @click.option("--dry-run", is_flag=True, help="Show the spec and its cells, run nothing.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def sweep_cmd(
-    spec: str, backend: str, workers: int, address: str | None, retries: int, dry_run: bool, quiet: bool
+    spec: str,
+    backend: str,
+    workers: int,
+    address: str | None,
+    retries: int,
+    time_limit: float | None,
+    dry_run: bool,
+    quiet: bool,
 ) -> None:
     """Run a grid of training runs from a YAML SPEC; finished cells are skipped, stopped ones resume."""
     from idrl.experiments.sweep import SweepSpec, describe, sweep
@@ -535,15 +566,18 @@ def sweep_cmd(
     if dry_run:
         click.echo(describe(grid))
         return
-    report = sweep(
-        grid, backend=backend, workers=workers, retries=retries, address=address, progress=not quiet
-    )
+    report = sweep(grid, backend=backend, workers=workers, retries=retries, address=address,
+                   progress=not quiet, time_limit_s=time_limit)  # fmt: skip
     click.echo(
         f"sweep: {len(report.done)} filed now, {len(report.skipped)} filed before, {len(report.failed)} failed"
         + (f", {len(report.elsewhere)} left to the processes training them" if report.elsewhere else "")
+        + (f", {len(report.stopped)} stopped at the time limit" if report.stopped else "")
+        + (f", {len(report.deferred)} not started (would not fit)" if report.deferred else "")
     )
     for name in report.elsewhere:
         click.echo(f"in use elsewhere: {name} (run the sweep again once it has ended, to file it)")
+    for name in report.stopped:
+        click.echo(f"stopped at the time limit: {name} (checkpointed; the next sweep resumes it)")
     for name, error in report.failed.items():
         click.echo(f"failed: {name}: {error}", err=True)
     if report.failed:

@@ -5,6 +5,8 @@ runs many) the exception is printed and swallowed, and the run would carry on. I
 `cooperative()` section the handler therefore only records the request, and the section's loops
 call `check()` at safe points, which raises; the atomic writers then remove their temporary
 folders on the way out. A second signal, or one outside such a section, raises at once.
+Inside a `shielded()` part (a training run's validation, the filing of a finished run) `check()`
+lets a request wait for the next safe point after it, so that a stop never cuts them short.
 """
 
 from __future__ import annotations
@@ -17,12 +19,19 @@ from types import FrameType
 
 _requested = threading.Event()
 _depth = 0
+_shields = 0
 
 
 def check() -> None:
-    """Raise KeyboardInterrupt if a stop was requested."""
-    if _requested.is_set():
+    """Raise KeyboardInterrupt if a stop was requested (outside a `shielded()` part)."""
+    if _requested.is_set() and not _shields:
         raise KeyboardInterrupt
+
+
+def request() -> None:
+    """Ask for a stop as a first signal does, from the program itself (a sweep's time limit); any
+    thread may call it."""
+    _requested.set()
 
 
 def requested() -> bool:
@@ -39,6 +48,18 @@ def cooperative() -> Iterator[None]:
         yield
     finally:
         _depth -= 1
+
+
+@contextlib.contextmanager
+def shielded() -> Iterator[None]:
+    """A part that a requested stop waits for: `check()` inside it does not raise (a signal outside
+    a cooperative section, or a second one, still does)."""
+    global _shields
+    _shields += 1
+    try:
+        yield
+    finally:
+        _shields -= 1
 
 
 def _handler(signum: int, frame: FrameType | None) -> None:

@@ -226,6 +226,34 @@ def test_a_stop_request_checkpoints_at_the_episode_end_and_resumes_exactly(
     assert_same_policy(tmp_path / "straight" / "policy", tmp_path / "stopped" / "policy")
 
 
+def test_a_stop_requested_during_a_validation_waits_for_the_episode_end(
+    pendulum_dataset: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The validation's episodes are not cut short by a stop asked meanwhile (a sweep's time limit,
+    a first Ctrl-C): it is logged, and the run checkpoints at the episode's end, then stops."""
+    from idrl import interrupt
+    from idrl.policy import RandomPolicy
+    from idrl.train import loop
+
+    real = loop.evaluate
+
+    def asked_meanwhile(policy: object, *args: object) -> object:
+        if not isinstance(policy, RandomPolicy):  # a validation, not the random reference before
+            interrupt.request()
+        return real(policy, *args)
+
+    monkeypatch.setattr(loop, "evaluate", asked_meanwhile)
+    config = replace(tiny(pendulum_dataset, 700), checkpoint_every=10_000)  # none due before the end
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            train_idrl(config, tmp_path / "run", progress=False)
+    finally:
+        interrupt._requested.clear()
+    assert torch.load(tmp_path / "run" / "checkpoint.pt", weights_only=True)["step"] == 200
+    rows = [json.loads(line) for line in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
+    assert [r["step"] for r in rows if "eval/return" in r] == [200]  # the first validation, whole
+
+
 def test_aux_delay_supported_and_bounded(pendulum_dataset: str, tmp_path: Path) -> None:
     result = train_idrl(tiny(pendulum_dataset, 200, aux_delay=2), tmp_path / "tau", progress=False)
     assert np.isfinite(result["final_validation_return"])

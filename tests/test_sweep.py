@@ -15,6 +15,8 @@ from idrl_cli.main import main
 from test_collect import refused
 
 from idrl.experiments.sweep import (
+    FIT_QUANTILE,
+    CellCosts,
     SweepProgress,
     SweepReport,
     SweepSpec,
@@ -24,6 +26,7 @@ from idrl.experiments.sweep import (
     cell_state,
     cells,
     hours_left,
+    next_cell,
     sweep,
 )
 from idrl.fileutil import OWNER
@@ -171,6 +174,10 @@ def test_bad_specs_are_refused(capsys, tmp_path: Path) -> None:
         algo = settings.split(":")[0]
         bad.write_text(f"tasks: [Pendulum-v1]\ndelays: [2]\nalgos: [{algo}]\n{settings}\n")
         refused(capsys, "sweep", str(bad), "--dry-run", match=match)  # before anything runs
+    for limit in ("0", "soon", "-1h", "1:xx"):
+        refused(
+            capsys, "sweep", str(write_spec(tmp_path)), "--time-limit", limit, match="not a positive duration"
+        )
     code = main(["sweep", str(write_spec(tmp_path)), "--dry-run"])
     out = capsys.readouterr().out
     assert code == 0 and "# 4 cells (4 not started):" in out
@@ -192,6 +199,55 @@ def test_the_cpu_hours_left_are_costed_from_the_filed_runs(tmp_path: Path) -> No
     (folder / "config.json").write_text(json.dumps({"steps": 120}))
     (folder / "metrics.jsonl").write_text(json.dumps({"step": 60}) + "\n")
     assert hours_left(spec, cells(spec)) == (1.0, ["bc Pendulum-v1"])  # median 2 h, half done
+
+
+def test_under_a_time_limit_a_cell_starts_only_if_its_kind_fits_in_the_time_left(tmp_path: Path) -> None:
+    spec = SweepSpec.load(write_spec(tmp_path))
+    grid = cells(spec)
+    idrl = [c for c in grid if c.algo == "idrl"]
+    others = Path(spec.results) / "runs" / "idrl" / "elsewhere"
+    for i, wall in enumerate([3600, 7200, 10800, 14400]):
+        (others / f"n1-s{i}").mkdir(parents=True)
+        (others / f"n1-s{i}" / "result.json").write_text(
+            json.dumps({"env_id": "Pendulum-v1", "wall_s": wall})
+        )
+    cost = CellCosts(spec, FIT_QUANTILE)
+    assert cost(idrl[0]) == 14400 and CellCosts(spec)(idrl[0]) == 10800  # the 3rd quartile; the median
+    assert next_cell(idrl, cost, None) == idrl[0]  # no limit: in grid order
+    assert next_cell(idrl, cost, 14400) == idrl[0]
+    assert next_cell(idrl, cost, 14399) is None
+    assert next_cell(grid, cost, 60) == grid[1] and grid[1].algo == "bc"  # nothing filed to judge bc by
+    assert next_cell(grid, cost, 0) is None
+    folder = _run_dir(spec, idrl[1])  # half its budget done
+    folder.mkdir(parents=True)
+    (folder / "config.json").write_text(json.dumps({"steps": 120}))
+    (folder / "metrics.jsonl").write_text(json.dumps({"step": 60}) + "\n")
+    assert next_cell(idrl, cost, 7200) == idrl[1]
+
+
+def test_a_time_limit_stops_the_cells_at_it_and_the_next_sweep_resumes_them(capsys, tmp_path: Path) -> None:
+    """At the limit the cell under way finishes its episode, checkpoints and stops; the cell that did
+    not fit is not started; the exit is clean, and a sweep run again resumes and files both."""
+    import torch
+
+    idrl = {**TINY["idrl"], "checkpoint_every": 10_000}  # only the stop writes a checkpoint
+    path = write_spec(tmp_path, delays=[2], algos=["idrl"], seeds=[0, 1], steps=600, idrl=idrl)
+    code = main(["sweep", str(path), "--workers", "1", "--quiet", "--time-limit", "1s"])
+    out = capsys.readouterr().out
+    spec = SweepSpec.load(path)
+    first, second = cells(spec)
+    assert (
+        code == 0
+        and "0 filed now" in out
+        and "1 stopped at the time limit, 1 not started (would not fit)" in out
+    )
+    assert f"stopped at the time limit: {first.name} (checkpointed; the next sweep resumes it)" in out
+    stopped_at = torch.load(_run_dir(spec, first) / "checkpoint.pt", weights_only=True)["step"]
+    assert 0 < stopped_at < 600 and stopped_at % 200 == 0  # at an episode's end (Pendulum-v1: 200 steps)
+    assert not (_run_dir(spec, first) / "result.json").exists() and not _run_dir(spec, second).exists()
+    report = sweep(spec, workers=1, progress=False)
+    assert report.done == [first.name, second.name] and not report.stopped and not report.deferred
+    assert json.loads((_run_dir(spec, first) / "result.json").read_text())["steps"] == 600
 
 
 def test_ctrl_c_stops_a_live_sweep_and_the_next_one_resumes(tmp_path: Path) -> None:

@@ -6,6 +6,10 @@ construction: a filed cell is skipped, a finished but unfiled one is filed, a st
 from its checkpoint (bc, minutes long, restarts), and a crashed cell is retried (`retries`) while
 the others go on. Datasets are made once, before any cell starts. Backends: ``local`` (a process
 pool, one torch thread per cell) and ``ray`` (one task per cell, `pip install idrl[ray]`).
+
+A sweep with a time limit (a batch job's, a session's) starts only the cells that the filed runs
+of their kind say will finish in the time left, and stops the others at the limit, each at its
+episode's end with a checkpoint, so that the next sweep resumes them instead of starting afresh.
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ import contextlib
 import itertools
 import json
 import os
+import threading
 import time
 import traceback
 from collections.abc import Callable, Iterator
@@ -36,6 +41,9 @@ from idrl.train.loop import default_run_dir
 ALGOS = ("idrl", "idrl-noaux", "dac", "airl", "bc", "bc-aug")
 BACKENDS = ("local", "ray")
 POLL_S = 10.0  # how often the progress bar reads the running cells' folders
+# Under a time limit a cell starts only if this quantile of its kind's wall times fits in the time
+# left: the median would let half of those started overrun (their wall times spread by 2x here).
+FIT_QUANTILE = 0.75
 
 
 @dataclass(frozen=True)
@@ -205,8 +213,13 @@ def check_settings(spec: SweepSpec, path: Path) -> None:
             raise IdrlError(f"{path}: bad settings for {cell.algo}: {err}") from None
 
 
-def run_cell(spec: SweepSpec, cell: Cell) -> str:
-    """Train (or resume, or only file) one cell, then file it; runs in a worker process."""
+class CellStopped(Exception):
+    """A cell stopped at the sweep's time limit, checkpointed (bc: to start afresh): not a crash."""
+
+
+def run_cell(spec: SweepSpec, cell: Cell, deadline: float | None = None) -> str:
+    """Train (or resume, or only file) one cell, then file it; runs in a worker process. At
+    `deadline` (time.time()) training stops as at Ctrl-C and the cell raises CellStopped."""
     import torch
 
     from idrl import interrupt
@@ -219,14 +232,26 @@ def run_cell(spec: SweepSpec, cell: Cell) -> str:
         return str(filed.parent)
     if not (folder / "result.json").exists():
         train, config = cell_run(spec, cell)  # bc writes no checkpoint, so it always starts afresh
+        timer = (
+            None if deadline is None else threading.Timer(max(0.0, deadline - time.time()), interrupt.request)
+        )
+        if timer is not None:
+            timer.daemon = True
+            timer.start()
         try:
             train(config, folder, resume=(folder / "checkpoint.pt").exists(), progress=False)
         except KeyboardInterrupt:
             if cell.algo not in ("bc", "bc-aug") and (folder / "checkpoint.pt").exists():
                 with contextlib.suppress(IdrlError):  # no evaluation yet: nothing to show
                     snapshot(folder, Path(spec.results))  # its curve so far, for the report
+            if deadline is not None and time.time() >= deadline:
+                raise CellStopped(cell.name) from None
             raise
-    return str(archive(folder, Path(spec.results)))
+        finally:
+            if timer is not None:
+                timer.cancel()
+    with interrupt.shielded():  # the run is finished: a limit reached now waits for its filing
+        return str(archive(folder, Path(spec.results)))
 
 
 def _overrides(fields: dict[str, Any], nested: dict[str, type]) -> dict[str, Any]:
@@ -293,6 +318,18 @@ class SweepReport:
     skipped: list[str] = field(default_factory=list)  # filed before
     failed: dict[str, str] = field(default_factory=dict)  # cell -> its last error
     elsewhere: list[str] = field(default_factory=list)  # trained by another process (another sweep, say)
+    stopped: list[str] = field(default_factory=list)  # stopped at the time limit, to resume
+    deferred: list[str] = field(default_factory=list)  # not started: would not have fitted in the time left
+
+
+def next_cell(queue: list[Cell], cost: Callable[[Cell], float | None], left_s: float | None) -> Cell | None:
+    """The first cell of `queue` that fits in `left_s` seconds (None: no limit) by its `cost`; a cell
+    of a kind with nothing filed to cost it by is started (the limit stops it if need be)."""
+    if left_s is None:
+        return queue[0] if queue else None
+    if left_s <= 0:
+        return None
+    return next((c for c in queue if (need := cost(c)) is None or need <= left_s), None)
 
 
 def sweep(
@@ -302,12 +339,17 @@ def sweep(
     retries: int = 1,
     address: str | None = None,
     progress: bool = True,
+    time_limit_s: float | None = None,
 ) -> SweepReport:
-    """Run every cell not filed yet; a failing cell is retried `retries` times, the others go on."""
+    """Run every cell not filed yet; a failing cell is retried `retries` times, the others go on.
+    With `time_limit_s`, cells start only while they fit in the time left and stop at the limit."""
     if backend not in BACKENDS:
         raise IdrlError(f"--backend must be local or ray, got {backend!r}")
     if workers < 1 or retries < 0:
         raise IdrlError(f"--workers must be at least 1 and --retries at least 0, got {workers} and {retries}")
+    if time_limit_s is not None and time_limit_s <= 0:
+        raise IdrlError(f"--time-limit must be positive, got {time_limit_s:g} s")
+    deadline = None if time_limit_s is None else time.time() + time_limit_s
     report, todo = SweepReport(), []
     for cell in cells(spec):
         if _filed(spec, cell).exists():
@@ -318,20 +360,28 @@ def sweep(
         return report
     prepare_datasets(spec, progress=progress)
     pool = (LocalBackend if backend == "local" else RayBackend)(spec, workers, address)
-    attempts, ended = dict.fromkeys(todo, 0), set()
+    attempts, ended, queue, pending = dict.fromkeys(todo, 0), set(), list(todo), {}
+    cost = CellCosts(spec, FIT_QUANTILE)
     bar = SweepProgress(spec, todo, progress)
     try:
-        pending = {pool.submit(cell): cell for cell in todo}
-        while pending:
+        while True:  # cells are handed out as slots free, so that each is judged by the time then left
+            while len(pending) < pool.slots:
+                cell = next_cell(queue, cost, None if deadline is None else deadline - time.time())
+                if cell is None:
+                    break
+                queue.remove(cell)
+                pending[pool.submit(cell, deadline)] = cell
+            if not pending:
+                break
             for handle, error in pool.finished(list(pending), timeout=POLL_S):
                 cell = pending.pop(handle)
                 attempts[cell] += 1
-                if isinstance(error, FolderInUse):  # not a crash: left to the process that has it
-                    report.elsewhere.append(cell.name)
+                if isinstance(error, FolderInUse | CellStopped):  # not crashes
+                    (report.elsewhere if isinstance(error, FolderInUse) else report.stopped).append(cell.name)
                     ended.add(cell)
                     continue
                 if error is not None and attempts[cell] <= retries:
-                    pending[pool.submit(cell)] = cell
+                    queue.insert(0, cell)
                     continue
                 if error is None:
                     report.done.append(cell.name)
@@ -342,6 +392,7 @@ def sweep(
     finally:
         bar.close()
         pool.close()
+    report.deferred = [c.name for c in queue]
     return report
 
 
@@ -349,11 +400,11 @@ class LocalBackend:
     """A pool of worker processes on this machine (spawned: each imports torch afresh, one thread)."""
 
     def __init__(self, spec: SweepSpec, workers: int, address: str | None) -> None:
-        self.spec = spec
+        self.spec, self.slots = spec, workers
         self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"))
 
-    def submit(self, cell: Cell) -> Future:
-        return self.pool.submit(run_cell, self.spec, cell)
+    def submit(self, cell: Cell, deadline: float | None) -> Future:
+        return self.pool.submit(run_cell, self.spec, cell, deadline)
 
     def finished(
         self, handles: list[Future], timeout: float
@@ -383,9 +434,13 @@ class RayBackend:
             ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False,
                      log_to_driver=False)  # fmt: skip
         self.task = ray.remote(num_cpus=1, max_retries=0)(run_cell)
+        # cells at once: one per CPU, of this Ray or of the cluster joined
+        self.slots = (
+            workers if self.started and not address else int(ray.cluster_resources().get("CPU", workers))
+        )
 
-    def submit(self, cell: Cell) -> Any:
-        return self.task.remote(self.spec, cell)
+    def submit(self, cell: Cell, deadline: float | None) -> Any:
+        return self.task.remote(self.spec, cell, deadline)
 
     def finished(self, handles: list[Any], timeout: float) -> Iterator[tuple[Any, BaseException | None]]:
         done, _ = self.ray.wait(handles, num_returns=1, timeout=timeout)
@@ -421,31 +476,49 @@ def cell_state(spec: SweepSpec, cell: Cell) -> str:
     )
 
 
+class CellCosts:
+    """The wall seconds a cell still needs: the `quantile` of the wall times of the filed runs of its
+    algorithm and task (any delay or demonstration count), less the share of its budget done; None
+    where nothing of its kind is filed to cost it by."""
+
+    def __init__(self, spec: SweepSpec, quantile: float = 0.5) -> None:
+        self.spec, self.quantile = spec, quantile
+        self.walls: dict[tuple[str, str], list[float]] = {}
+
+    def kind(self, cell: Cell) -> tuple[str, str]:
+        """The (algorithm folder, task) a cell is costed by (idrl+bf16 apart from idrl)."""
+        return _run_dir(self.spec, cell).relative_to(self.spec.runs).parts[0], cell.task
+
+    def __call__(self, cell: Cell) -> float | None:
+        key = self.kind(cell)
+        if key not in self.walls:
+            results = (
+                json.loads(p.read_text())
+                for p in (Path(self.spec.results) / "runs" / key[0]).glob("*/*/result.json")
+            )
+            self.walls[key] = sorted(
+                r["wall_s"] for r in results if r.get("env_id") == cell.task and "wall_s" in r
+            )
+        walls = self.walls[key]
+        if not walls:
+            return None
+        return walls[min(len(walls) - 1, int(self.quantile * len(walls)))] * (
+            1 - cell_progress(_run_dir(self.spec, cell))
+        )
+
+
 def hours_left(spec: SweepSpec, grid: list[Cell]) -> tuple[float, list[str]]:
-    """CPU-hours the unfiled cells of `grid` still need, each costed at the median wall time of the
-    filed runs of its algorithm and task (any delay or demonstration count), less the share an
-    interrupted one has done; and the (algorithm, task) pairs with no filed run to cost them by."""
-    walls: dict[tuple[str, str], list[float]] = {}
-    total, unknown = 0.0, set()
+    """CPU-hours the unfiled cells of `grid` still need, each at the median of its kind (`CellCosts`);
+    and the (algorithm, task) pairs with no filed run to cost them by."""
+    cost, total, unknown = CellCosts(spec), 0.0, set()
     for cell in grid:
         if _filed(spec, cell).exists():
             continue
-        folder = _run_dir(spec, cell)
-        algo_dir = folder.relative_to(spec.runs).parts[0]
-        key = (algo_dir, cell.task)
-        if key not in walls:
-            results = (
-                json.loads(p.read_text())
-                for p in (Path(spec.results) / "runs" / algo_dir).glob("*/*/result.json")
-            )
-            walls[key] = sorted(
-                r["wall_s"] for r in results if r.get("env_id") == cell.task and "wall_s" in r
-            )
-        if not walls[key]:
-            unknown.add(f"{algo_dir} {cell.task}")
-            continue
-        median = walls[key][len(walls[key]) // 2]
-        total += median * (1 - cell_progress(folder)) / 3600
+        need = cost(cell)
+        if need is None:
+            unknown.add(" ".join(cost.kind(cell)))
+        else:
+            total += need / 3600
     return total, sorted(unknown)
 
 
