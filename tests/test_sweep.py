@@ -250,6 +250,28 @@ def test_a_time_limit_stops_the_cells_at_it_and_the_next_sweep_resumes_them(caps
     assert json.loads((_run_dir(spec, first) / "result.json").read_text())["steps"] == 600
 
 
+def test_a_time_limit_stops_the_cells_on_a_joined_ray_cluster(tmp_path: Path) -> None:
+    """On a Ray cluster joined (not started by the sweep), cells run one per CPU of the cluster, and at
+    the limit each stops at an episode's end with a checkpoint (not a crash, not retried)."""
+    ray = pytest.importorskip("ray")
+    import torch
+
+    idrl = {**TINY["idrl"], "checkpoint_every": 100_000}  # only the stop writes a checkpoint
+    spec = SweepSpec.load(
+        write_spec(tmp_path, delays=[2], algos=["idrl"], seeds=[0, 1], steps=6000, idrl=idrl)
+    )
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        report = sweep(spec, backend="ray", progress=False, time_limit_s=5)
+    finally:
+        ray.shutdown()
+    assert sorted(report.stopped) == sorted(c.name for c in cells(spec))  # both at once: 2 CPUs
+    assert not report.done and not report.failed and not report.deferred
+    for cell in cells(spec):
+        step = torch.load(_run_dir(spec, cell) / "checkpoint.pt", weights_only=True)["step"]
+        assert 0 < step < 6000 and step % 200 == 0
+
+
 def test_ctrl_c_stops_a_live_sweep_and_the_next_one_resumes(tmp_path: Path) -> None:
     """A real `idrl sweep` process, interrupted mid-episode before any checkpoint was due, lets its cell
     finish the episode and checkpoint there, and exits 130; run again, it resumes the cell from that
