@@ -29,8 +29,8 @@ def check() -> None:
 
 
 def request() -> None:
-    """Ask for a stop as a first signal does, from the program itself (a sweep's time limit); any
-    thread may call it."""
+    """Ask for a stop from the program itself (a sweep's time limit), as a first signal inside a
+    cooperative section does: the loops stop at their next safe point. Any thread may call it."""
     _requested.set()
 
 
