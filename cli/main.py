@@ -545,7 +545,8 @@ def datasets_check(dataset: str, root: str | None) -> None:
 @click.option(
     "--time-limit",
     callback=_duration,
-    help="Start only cells that fit in it; stop the rest at it, checkpointed (2h30m, 90m, 2:30:00).",
+    help="Start only cells that fit in it; stop the rest at it, checkpointed (2h30m, 90m, 2:30:00). "
+    "With --dry-run: the cells that would start.",
 )
 @click.option("--dry-run", is_flag=True, help="Show the spec and its cells, run nothing.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
@@ -564,7 +565,7 @@ def sweep_cmd(
 
     grid = SweepSpec.load(spec)
     if dry_run:
-        click.echo(describe(grid))
+        click.echo(describe(grid, workers, time_limit))
         return
     report = sweep(grid, backend=backend, workers=workers, retries=retries, address=address,
                    progress=not quiet, time_limit_s=time_limit)  # fmt: skip

@@ -27,6 +27,7 @@ from idrl.experiments.sweep import (
     cells,
     hours_left,
     next_cell,
+    plan,
     sweep,
 )
 from idrl.fileutil import OWNER
@@ -182,6 +183,10 @@ def test_bad_specs_are_refused(capsys, tmp_path: Path) -> None:
     out = capsys.readouterr().out
     assert code == 0 and "# 4 cells (4 not started):" in out
     assert "# left: not costed, nothing filed yet: bc Pendulum-v1, idrl Pendulum-v1" in out
+    code = main(["sweep", str(write_spec(tmp_path)), "--dry-run", "--time-limit", "30m"])
+    out = capsys.readouterr().out
+    assert code == 0 and "# within 0.50 h on 2 workers, 2 cells would start" in out
+    assert not Path(SweepSpec.load(write_spec(tmp_path)).runs).exists()  # nothing ran
 
 
 def test_the_cpu_hours_left_are_costed_from_the_filed_runs(tmp_path: Path) -> None:
@@ -223,6 +228,9 @@ def test_under_a_time_limit_a_cell_starts_only_if_its_kind_fits_in_the_time_left
     (folder / "config.json").write_text(json.dumps({"steps": 120}))
     (folder / "metrics.jsonl").write_text(json.dumps({"step": 60}) + "\n")
     assert next_cell(idrl, cost, 7200) == idrl[1]
+    # --dry-run --time-limit: what a sweep would start, and when (bc, not costed, holds its slot)
+    assert plan(spec, 1, 21600) == [(idrl[0], 0.0), (grid[1], 14400.0)]
+    assert plan(spec, 2, 21600) == [(idrl[0], 0.0), (grid[1], 0.0), (idrl[1], 14400.0)]
 
 
 def test_a_time_limit_stops_the_cells_at_it_and_the_next_sweep_resumes_them(capsys, tmp_path: Path) -> None:

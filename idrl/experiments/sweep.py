@@ -522,8 +522,29 @@ def hours_left(spec: SweepSpec, grid: list[Cell]) -> tuple[float, list[str]]:
     return total, sorted(unknown)
 
 
-def describe(spec: SweepSpec) -> str:
-    """The spec as the sweep reads it (for --dry-run), and its cells with where each stands."""
+def plan(spec: SweepSpec, workers: int, time_limit_s: float) -> list[tuple[Cell, float | None]]:
+    """The cells a sweep with this limit would start, in order, each with the time it would start
+    at (seconds from the sweep's start), as the sweep chooses them (`next_cell`) and with their
+    costs at FIT_QUANTILE; a cell of a kind with nothing filed is taken to hold its slot to the
+    limit. None for a start: the cell is not costed."""
+    cost = CellCosts(spec, FIT_QUANTILE)
+    queue = [c for c in cells(spec) if not _filed(spec, c).exists()]
+    free, started = [0.0] * workers, []
+    while queue:
+        slot = min(range(workers), key=free.__getitem__)
+        cell = next_cell(queue, cost, time_limit_s - free[slot])
+        if cell is None:  # the slot that frees first has the most time left: none fits anywhere
+            break
+        queue.remove(cell)
+        need = cost(cell)
+        started.append((cell, free[slot]))
+        free[slot] = time_limit_s if need is None else free[slot] + need
+    return started
+
+
+def describe(spec: SweepSpec, workers: int = 1, time_limit_s: float | None = None) -> str:
+    """The spec as the sweep reads it (for --dry-run), and its cells with where each stands; with a
+    time limit, the cells a sweep on `workers` would start within it (`plan`)."""
     plain = {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(spec).items()}
     grid = cells(spec)
     states = [cell_state(spec, c) for c in grid]
@@ -547,4 +568,13 @@ def describe(spec: SweepSpec) -> str:
         left.append(f"not costed, nothing filed yet: {', '.join(unknown)}")
     if left:
         lines.append("# left: " + "; ".join(left))
-    return "\n".join(lines + [f"#   {c.name} ({state})" for c, state in zip(grid, states, strict=True)])
+    lines += [f"#   {c.name} ({state})" for c, state in zip(grid, states, strict=True)]
+    if time_limit_s is not None:
+        starts = plan(spec, workers, time_limit_s)
+        lines.append(
+            f"# within {time_limit_s / 3600:.2f} h on {workers} worker{'' if workers == 1 else 's'}, "
+            f"{len(starts)} cell{'' if len(starts) == 1 else 's'} would start (costed at the "
+            f"{FIT_QUANTILE:.0%} quantile of the filed wall times of their kind):"
+        )
+        lines += [f"#   at {t / 60:.0f} min: {c.name}" for c, t in starts]
+    return "\n".join(lines)
