@@ -5,7 +5,7 @@ runs many) the exception is printed and swallowed, and the run would carry on. I
 `cooperative()` section the handler therefore only records the request, and the section's loops
 call `check()` at safe points, which raises; the atomic writers then remove their temporary
 folders on the way out. A second signal, or one outside such a section, raises at once.
-Inside a `shielded()` part (a training run's validation, the filing of a finished run) `check()`
+Inside a `shielded()` part (every evaluation: a training run's validation, a filing's) `check()`
 lets a request wait for the next safe point after it, so that a stop never cuts them short.
 """
 

@@ -250,8 +250,7 @@ def run_cell(spec: SweepSpec, cell: Cell, deadline: float | None = None) -> str:
         finally:
             if timer is not None:
                 timer.cancel()
-    with interrupt.shielded():  # the run is finished: a limit reached now waits for its filing
-        return str(archive(folder, Path(spec.results)))
+    return str(archive(folder, Path(spec.results)))  # its evaluation waits for a limit reached now
 
 
 def _overrides(fields: dict[str, Any], nested: dict[str, type]) -> dict[str, Any]:

@@ -155,10 +155,9 @@ def _fit(
     actor.load_state_dict(best_state)
     policy = ActorPolicy(spec, actor)
     save_policy(policy, run_dir / "policy")
-    with interrupt.shielded():  # trained: a stop asked now waits for the figure
-        result_eval = evaluate(
-            policy, meta.env_id, meta.delay, config.eval_episodes, VALIDATION_SEED, meta.pre_actions
-        )
+    result_eval = evaluate(
+        policy, meta.env_id, meta.delay, config.eval_episodes, VALIDATION_SEED, meta.pre_actions
+    )
     logger.log(updates, **{"eval/return": result_eval.mean, "eval/return_std": result_eval.std})
     logger.close()
     result = {

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from idrl import interrupt
 from idrl.delay import PreActions
 from idrl.policy import Policy
 from idrl.rollout import rollouts
@@ -36,7 +37,10 @@ def evaluate(
     pre_actions: PreActions = PreActions.ZEROS,
     num_envs: int | None = None,
 ) -> Evaluation:
-    """Returns of `episodes` episodes (policy's own action choice; pass a deterministic policy)."""
+    """Returns of `episodes` episodes (policy's own action choice; pass a deterministic policy).
+    Shielded: a stop requested meanwhile (a first Ctrl-C in a training run, a sweep's time limit)
+    waits for the whole figure, and the caller's next safe point (a run's checkpoint)."""
     base = EVAL_SEED_BASE + seed * 10_000
-    eps = list(rollouts(env_id, delay, policy, episodes, base, num_envs or episodes, pre_actions))
+    with interrupt.shielded():
+        eps = list(rollouts(env_id, delay, policy, episodes, base, num_envs or episodes, pre_actions))
     return Evaluation(tuple(e.ret for e in eps), tuple(e.length for e in eps))

@@ -243,13 +243,10 @@ def _run(
 
     def validate() -> float:
         """Evaluate the policy on the validation seeds, log it and keep it in best/ if it is the best
-        (shielded: a stop requested meanwhile waits for the episode's end, and its checkpoint)."""
+        (a stop requested meanwhile waits for the episode's end, and its checkpoint: see `evaluate`)."""
         nonlocal best
         policy = agent.policy()
-        with interrupt.shielded():
-            result = evaluate(
-                policy, loop.env_id, loop.delay, loop.eval_episodes, VALIDATION_SEED, pre_actions
-            )
+        result = evaluate(policy, loop.env_id, loop.delay, loop.eval_episodes, VALIDATION_SEED, pre_actions)
         logger.log(step, **{"eval/return": result.mean, "eval/return_std": result.std})
         if result.mean > best:
             best = result.mean
@@ -368,10 +365,9 @@ def run_imitation(
     meta = data.meta
     random_policy = RandomPolicy(task_spaces(meta.env_id)[1])
     pre = parse_pre_actions(loop.pre_actions)
-    with interrupt.shielded():  # a stop asked meanwhile waits for the first episode's end, and its checkpoint
-        random_return = evaluate(
-            random_policy, meta.env_id, loop.delay, loop.eval_episodes, VALIDATION_SEED, pre
-        ).mean
+    random_return = evaluate(
+        random_policy, meta.env_id, loop.delay, loop.eval_episodes, VALIDATION_SEED, pre
+    ).mean
     expert_return = meta.return_mean
 
     def normalised(step: int, value: float) -> dict[str, float]:
