@@ -231,6 +231,12 @@ def test_under_a_time_limit_a_cell_starts_only_if_its_kind_fits_in_the_time_left
     # --dry-run --time-limit: what a sweep would start, and when (bc, not costed, holds its slot)
     assert plan(spec, 1, 21600) == [(idrl[0], 0.0), (grid[1], 14400.0)]
     assert plan(spec, 2, 21600) == [(idrl[0], 0.0), (grid[1], 0.0), (idrl[1], 14400.0)]
+    with subprocess.Popen(["sleep", "60"]) as other:  # a second sweep trains the first cell: left to it
+        _run_dir(spec, idrl[0]).mkdir(parents=True)
+        (_run_dir(spec, idrl[0]) / OWNER).write_text(f"{socket.gethostname()} {other.pid}")
+        assert plan(spec, 2, 21600) == [(grid[1], 0.0), (idrl[1], 0.0), (grid[3], 7200.0)]
+        other.kill()
+    assert plan(spec, 1, 21600)[0] == (idrl[0], 0.0)  # its process ended: the cell is free again
 
 
 def test_a_time_limit_stops_the_cells_at_it_and_the_next_sweep_resumes_them(capsys, tmp_path: Path) -> None:

@@ -34,7 +34,7 @@ from tqdm import tqdm
 from idrl.delay import check_delay
 from idrl.envs import check_env_id
 from idrl.errors import IdrlError
-from idrl.fileutil import FolderInUse, activity
+from idrl.fileutil import FolderInUse, activity, holder
 from idrl.train.logger import last_step, latest
 from idrl.train.loop import default_run_dir
 
@@ -525,9 +525,10 @@ def plan(spec: SweepSpec, workers: int, time_limit_s: float) -> list[tuple[Cell,
     """The cells a sweep with this limit would start, in order, each with the time it would start
     at (seconds from the sweep's start), as the sweep chooses them (`next_cell`) and with their
     costs at FIT_QUANTILE; a cell of a kind with nothing filed is taken to hold its slot to the
-    limit. None for a start: the cell is not costed."""
+    limit. None for a start: the cell is not costed. A cell another live process trains is left
+    to it, as the sweep leaves it (`FolderInUse`)."""
     cost = CellCosts(spec, FIT_QUANTILE)
-    queue = [c for c in cells(spec) if not _filed(spec, c).exists()]
+    queue = [c for c in cells(spec) if not _filed(spec, c).exists() and holder(_run_dir(spec, c)) is None]
     free, started = [0.0] * workers, []
     while queue:
         slot = min(range(workers), key=free.__getitem__)
@@ -570,10 +571,13 @@ def describe(spec: SweepSpec, workers: int = 1, time_limit_s: float | None = Non
     lines += [f"#   {c.name} ({state})" for c, state in zip(grid, states, strict=True)]
     if time_limit_s is not None:
         starts = plan(spec, workers, time_limit_s)
+        held = sum(holder(_run_dir(spec, c)) is not None for c in grid if not _filed(spec, c).exists())
         lines.append(
             f"# within {time_limit_s / 3600:.2f} h on {workers} worker{'' if workers == 1 else 's'}, "
             f"{len(starts)} cell{'' if len(starts) == 1 else 's'} would start (costed at the "
-            f"{FIT_QUANTILE:.0%} quantile of the filed wall times of their kind):"
+            f"{FIT_QUANTILE:.0%} quantile of the filed wall times of their kind"
+            + (f"; {held} in training elsewhere left to those processes" if held else "")
+            + "):"
         )
         lines += [f"#   at {t / 60:.0f} min: {c.name}" for c, t in starts]
     return "\n".join(lines)
