@@ -549,7 +549,7 @@ def datasets_check(dataset: str, root: str | None) -> None:
     "With --dry-run: the cells that would start.",
 )
 @click.option("--dry-run", is_flag=True, help="Show the spec and its cells, run nothing.")
-@click.option("--quiet", is_flag=True, help="No progress bar.")
+@click.option("--quiet", is_flag=True, help="No progress bar (each cell's start and end are still a line).")
 def sweep_cmd(
     spec: str,
     backend: str,
@@ -568,7 +568,7 @@ def sweep_cmd(
         click.echo(describe(grid, workers, time_limit))
         return
     report = sweep(grid, backend=backend, workers=workers, retries=retries, address=address,
-                   progress=not quiet, time_limit_s=time_limit)  # fmt: skip
+                   progress=not quiet, time_limit_s=time_limit, log=click.echo)  # fmt: skip
     click.echo(
         f"sweep: {len(report.done)} filed now, {len(report.skipped)} filed before, {len(report.failed)} failed"
         + (f", {len(report.elsewhere)} left to the processes training them" if report.elsewhere else "")

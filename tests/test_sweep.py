@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import socket
 import subprocess
 from dataclasses import replace
@@ -28,9 +29,10 @@ from idrl.experiments.sweep import (
     hours_left,
     next_cell,
     plan,
+    run_cell,
     sweep,
 )
-from idrl.fileutil import OWNER
+from idrl.fileutil import OWNER, FolderInUse
 from idrl.train.loop import default_run_dir
 
 TINY = {
@@ -259,8 +261,13 @@ def test_a_time_limit_stops_the_cells_at_it_and_the_next_sweep_resumes_them(caps
     stopped_at = torch.load(_run_dir(spec, first) / "checkpoint.pt", weights_only=True)["step"]
     assert 0 < stopped_at < 600 and stopped_at % 200 == 0  # at an episode's end (Pendulum-v1: 200 steps)
     assert not (_run_dir(spec, first) / "result.json").exists() and not _run_dir(spec, second).exists()
-    report = sweep(spec, workers=1, progress=False)
+    assert f"started: {first.name}\n" in out  # nothing filed yet to cost it by
+    said = f"stopped at the time limit: {first.name} ("
+    assert re.search(re.escape(said) + rf"\d+ min, checkpointed at {stopped_at / 6:.0f}%\)", out)
+    lines: list[str] = []
+    report = sweep(spec, workers=1, progress=False, log=lines.append)
     assert report.done == [first.name, second.name] and not report.stopped and not report.deferred
+    assert lines[0].endswith(f"started: {first.name} (resumed at {stopped_at / 6:.0f}%)")
     assert json.loads((_run_dir(spec, first) / "result.json").read_text())["steps"] == 600
 
 
@@ -330,7 +337,14 @@ def test_a_cell_another_process_trains_is_left_to_it(tmp_path: Path) -> None:
     folder.mkdir(parents=True)
     with subprocess.Popen(["sleep", "60"]) as other:  # say, a second sweep over the same grid
         (folder / OWNER).write_text(f"{socket.gethostname()} {other.pid}")
-        report = sweep(spec, workers=1, progress=False)
+        lines: list[str] = []
+        report = sweep(spec, workers=1, progress=False, log=lines.append)
+        with pytest.raises(FolderInUse):  # claimed after the sweep handed the cell out: the worker's check
+            run_cell(spec, busy)
         other.kill()
     assert report.elsewhere == [busy.name] and report.done == [free.name] and not report.failed
     assert not (folder / "config.json").exists()  # untouched
+    assert [line.split(" ", 1)[1].split(":")[0] for line in lines] == ["in use elsewhere", "started", "filed"]
+    evaluation = json.loads(_filed(spec, free).read_text())
+    said = f"filed: {free.name}: {evaluation['return_mean']:.2f} +- {evaluation['return_std']:.2f}"
+    assert re.search(re.escape(said) + r" \(\d+ min\)$", lines[2])

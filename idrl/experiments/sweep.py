@@ -307,6 +307,13 @@ class SweepProgress:
         self.bar.update(sum(self.share.values()) - self.bar.n)
         self.bar.set_postfix_str(f"done={len(report.done)} running={running} failed={len(report.failed)}")
 
+    def note(self, line: str, log: Callable[[str], None] | None) -> None:
+        """One timestamped event line through `log`, written above the bar (which stays whole)."""
+        if log is None:
+            return
+        with tqdm.external_write_mode() if self.enabled else contextlib.nullcontext():
+            log(f"{time.strftime('%H:%M:%S')} {line}")
+
     def close(self) -> None:
         self.bar.close()
 
@@ -339,9 +346,11 @@ def sweep(
     address: str | None = None,
     progress: bool = True,
     time_limit_s: float | None = None,
+    log: Callable[[str], None] | None = None,
 ) -> SweepReport:
     """Run every cell not filed yet; a failing cell is retried `retries` times, the others go on.
-    With `time_limit_s`, cells start only while they fit in the time left and stop at the limit."""
+    With `time_limit_s`, cells start only while they fit in the time left and stop at the limit.
+    `log` gets a timestamped line as each cell starts and ends (a batch job's log, bar or not)."""
     if backend not in BACKENDS:
         raise IdrlError(f"--backend must be local or ray, got {backend!r}")
     if workers < 1 or retries < 0:
@@ -359,7 +368,7 @@ def sweep(
         return report
     prepare_datasets(spec, progress=progress)
     pool = (LocalBackend if backend == "local" else RayBackend)(spec, workers, address)
-    attempts, ended, queue, pending = dict.fromkeys(todo, 0), set(), list(todo), {}
+    attempts, ended, queue, pending, started = dict.fromkeys(todo, 0), set(), list(todo), {}, {}
     cost = CellCosts(spec, FIT_QUANTILE)
     bar = SweepProgress(spec, todo, progress)
     try:
@@ -369,23 +378,51 @@ def sweep(
                 if cell is None:
                     break
                 queue.remove(cell)
+                if holder(_run_dir(spec, cell)) is not None:  # a second sweep trains it: left to it
+                    report.elsewhere.append(cell.name)
+                    ended.add(cell)
+                    bar.note(f"in use elsewhere: {cell.name}", log)
+                    continue
+                share = cell_progress(_run_dir(spec, cell))
+                need = None if deadline is None else cost(cell)
+                bar.note(
+                    f"started: {cell.name}"
+                    + (f" (resumed at {share:.0%})" if share else "")
+                    + ("" if need is None else f" (about {need / 60:.0f} min by the filed runs of its kind)"),
+                    log,
+                )
                 pending[pool.submit(cell, deadline)] = cell
+                started[cell] = time.monotonic()
             if not pending:
                 break
             for handle, error in pool.finished(list(pending), timeout=POLL_S):
                 cell = pending.pop(handle)
                 attempts[cell] += 1
-                if isinstance(error, FolderInUse | CellStopped):  # not crashes
-                    (report.elsewhere if isinstance(error, FolderInUse) else report.stopped).append(cell.name)
-                    ended.add(cell)
-                    continue
-                if error is not None and attempts[cell] <= retries:
+                took = f"{(time.monotonic() - started[cell]) / 60:.0f} min"
+                if isinstance(error, FolderInUse):  # claimed since it was handed out: not a crash
+                    report.elsewhere.append(cell.name)
+                    bar.note(f"in use elsewhere: {cell.name}", log)
+                elif isinstance(error, CellStopped):
+                    report.stopped.append(cell.name)
+                    share = cell_progress(_run_dir(spec, cell))
+                    bar.note(
+                        f"stopped at the time limit: {cell.name} ({took}, checkpointed at {share:.0%})", log
+                    )
+                elif error is not None and attempts[cell] <= retries:
                     queue.insert(0, cell)
+                    bar.note(f"crashed, to retry: {cell.name}: {_error_text(error)}", log)
                     continue
-                if error is None:
+                elif error is None:
                     report.done.append(cell.name)
+                    evaluation = json.loads(_filed(spec, cell).read_text())
+                    bar.note(
+                        f"filed: {cell.name}: {evaluation['return_mean']:.2f} +- "
+                        f"{evaluation['return_std']:.2f} ({took})",
+                        log,
+                    )
                 else:
-                    report.failed[cell.name] = "".join(traceback.format_exception_only(error)).strip()
+                    report.failed[cell.name] = _error_text(error)
+                    bar.note(f"failed: {cell.name}: {report.failed[cell.name]}", log)
                 ended.add(cell)
             bar.refresh(ended, report)
     finally:
@@ -393,6 +430,10 @@ def sweep(
         pool.close()
     report.deferred = [c.name for c in queue]
     return report
+
+
+def _error_text(error: BaseException) -> str:
+    return "".join(traceback.format_exception_only(error)).strip()
 
 
 class LocalBackend:
