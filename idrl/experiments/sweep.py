@@ -144,6 +144,11 @@ def _run_dir(spec: SweepSpec, cell: Cell) -> Path:
     return default_run_dir(spec.runs, cell.algo, cell.dataset, cell.demos, cell.seed, bf16)
 
 
+def _held(spec: SweepSpec, cell: Cell) -> bool:
+    """Whether a live process (a second sweep, an `idrl train`) trains the cell now: left to it."""
+    return holder(_run_dir(spec, cell)) is not None
+
+
 def _filed(spec: SweepSpec, cell: Cell) -> Path:
     folder = _run_dir(spec, cell)
     return Path(spec.results) / "runs" / folder.relative_to(spec.runs) / "eval.json"  # as `archive` files it
@@ -378,7 +383,7 @@ def sweep(
                 if cell is None:
                     break
                 queue.remove(cell)
-                if holder(_run_dir(spec, cell)) is not None:  # a second sweep trains it: left to it
+                if _held(spec, cell):
                     report.elsewhere.append(cell.name)
                     ended.add(cell)
                     bar.note(f"in use elsewhere: {cell.name}", log)
@@ -569,7 +574,7 @@ def plan(spec: SweepSpec, workers: int, time_limit_s: float) -> list[tuple[Cell,
     limit. None for a start: the cell is not costed. A cell another live process trains is left
     to it, as the sweep leaves it (`FolderInUse`)."""
     cost = CellCosts(spec, FIT_QUANTILE)
-    queue = [c for c in cells(spec) if not _filed(spec, c).exists() and holder(_run_dir(spec, c)) is None]
+    queue = [c for c in cells(spec) if not _filed(spec, c).exists() and not _held(spec, c)]
     free, started = [0.0] * workers, []
     while queue:
         slot = min(range(workers), key=free.__getitem__)
@@ -612,7 +617,7 @@ def describe(spec: SweepSpec, workers: int = 1, time_limit_s: float | None = Non
     lines += [f"#   {c.name} ({state})" for c, state in zip(grid, states, strict=True)]
     if time_limit_s is not None:
         starts = plan(spec, workers, time_limit_s)
-        held = sum(holder(_run_dir(spec, c)) is not None for c in grid if not _filed(spec, c).exists())
+        held = sum(_held(spec, c) for c in grid if not _filed(spec, c).exists())
         lines.append(
             f"# within {time_limit_s / 3600:.2f} h on {workers} worker{'' if workers == 1 else 's'}, "
             f"{len(starts)} cell{'' if len(starts) == 1 else 's'} would start (costed at the "
