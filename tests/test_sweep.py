@@ -293,10 +293,12 @@ def test_a_time_limit_stops_the_cells_on_a_joined_ray_cluster(tmp_path: Path) ->
         assert 0 < step < 6000 and step % 200 == 0
 
 
-def test_ctrl_c_stops_a_live_sweep_and_the_next_one_resumes(tmp_path: Path) -> None:
-    """A real `idrl sweep` process, interrupted mid-episode before any checkpoint was due, lets its cell
-    finish the episode and checkpoint there, and exits 130; run again, it resumes the cell from that
-    checkpoint and files it."""
+@pytest.mark.parametrize("whole_group", [True, False], ids=["ctrl-c", "kill-sweep-alone"])
+def test_ctrl_c_stops_a_live_sweep_and_the_next_one_resumes(tmp_path: Path, whole_group: bool) -> None:
+    """A real `idrl sweep` process, interrupted mid-episode before any checkpoint was due (Ctrl-C,
+    reaching its workers too, or a `kill` of the sweep alone, which it passes on), lets its cell
+    finish the episode and checkpoint there, says so, and exits 130; run again, it resumes the cell
+    from that checkpoint and files it."""
     import os
     import signal
     import subprocess
@@ -317,12 +319,17 @@ def test_ctrl_c_stops_a_live_sweep_and_the_next_one_resumes(tmp_path: Path) -> N
     while not (folder / "best").exists():  # the cell is in its loop (first evaluation: step 120)
         assert time.time() < deadline and proc.poll() is None, proc.communicate()
         time.sleep(0.1)
-    os.killpg(proc.pid, signal.SIGINT)  # as Ctrl-C does: the whole process group
-    _, err = proc.communicate(timeout=60)
+    if whole_group:
+        os.killpg(proc.pid, signal.SIGINT)  # as Ctrl-C does: the whole process group
+    else:
+        proc.terminate()  # SIGTERM to the sweep alone, as `kill PID` does
+    out, err = proc.communicate(timeout=60)
     assert proc.returncode == 130 and "Traceback" not in err, err
     assert not (folder / "result.json").exists()
     stopped_at = torch.load(folder / "checkpoint.pt", weights_only=True)["step"]
     assert 0 < stopped_at < 600 and stopped_at % 200 == 0  # at an episode's end (Pendulum-v1: 200 steps)
+    said = rf"stopped by the interrupt: {re.escape(cell.name)} \(\d+ min, checkpointed at {stopped_at / 600:.0%}\)"
+    assert re.search(said, out) and "interrupted: 1 running cell(s)" in out, out
     shown = Path(spec.results) / "progress" / folder.relative_to(spec.runs)  # its curve so far, filed
     assert json.loads((shown / "progress.json").read_text())["step"] == stopped_at
     report = sweep(spec, progress=False)

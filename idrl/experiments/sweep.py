@@ -376,63 +376,79 @@ def sweep(
     attempts, ended, queue, pending, started = dict.fromkeys(todo, 0), set(), list(todo), {}, {}
     cost = CellCosts(spec, FIT_QUANTILE)
     bar = SweepProgress(spec, todo, progress)
+    stopping = False  # a first Ctrl-C or kill: no cell is handed out, the running ones checkpoint
     try:
         while True:  # cells are handed out as slots free, so that each is judged by the time then left
-            while len(pending) < pool.slots:
-                cell = next_cell(queue, cost, None if deadline is None else deadline - time.time())
-                if cell is None:
-                    break
-                queue.remove(cell)
-                if _held(spec, cell):
-                    report.elsewhere.append(cell.name)
-                    ended.add(cell)
-                    bar.note(f"in use elsewhere: {cell.name}", log)
-                    continue
-                share = cell_progress(_run_dir(spec, cell))
-                need = None if deadline is None else cost(cell)
-                bar.note(
-                    f"started: {cell.name}"
-                    + (f" (resumed at {share:.0%})" if share else "")
-                    + ("" if need is None else f" (about {need / 60:.0f} min by the filed runs of its kind)"),
-                    log,
-                )
-                pending[pool.submit(cell, deadline)] = cell
-                started[cell] = time.monotonic()
-            if not pending:
-                break
-            for handle, error in pool.finished(list(pending), timeout=POLL_S):
-                cell = pending.pop(handle)
-                attempts[cell] += 1
-                took = f"{(time.monotonic() - started[cell]) / 60:.0f} min"
-                if isinstance(error, FolderInUse):  # claimed since it was handed out: not a crash
-                    report.elsewhere.append(cell.name)
-                    bar.note(f"in use elsewhere: {cell.name}", log)
-                elif isinstance(error, CellStopped):
-                    report.stopped.append(cell.name)
+            try:
+                while not stopping and len(pending) < pool.slots:
+                    cell = next_cell(queue, cost, None if deadline is None else deadline - time.time())
+                    if cell is None:
+                        break
+                    queue.remove(cell)
+                    if _held(spec, cell):
+                        report.elsewhere.append(cell.name)
+                        ended.add(cell)
+                        bar.note(f"in use elsewhere: {cell.name}", log)
+                        continue
                     share = cell_progress(_run_dir(spec, cell))
+                    need = None if deadline is None else cost(cell)
                     bar.note(
-                        f"stopped at the time limit: {cell.name} ({took}, checkpointed at {share:.0%})", log
-                    )
-                elif error is not None and attempts[cell] <= retries:
-                    queue.insert(0, cell)
-                    bar.note(f"crashed, to retry: {cell.name}: {_error_text(error)}", log)
-                    continue
-                elif error is None:
-                    report.done.append(cell.name)
-                    evaluation = json.loads(_filed(spec, cell).read_text())
-                    bar.note(
-                        f"filed: {cell.name}: {evaluation['return_mean']:.2f} +- "
-                        f"{evaluation['return_std']:.2f} ({took})",
+                        f"started: {cell.name}"
+                        + (f" (resumed at {share:.0%})" if share else "")
+                        + (
+                            ""
+                            if need is None
+                            else f" (about {need / 60:.0f} min by the filed runs of its kind)"
+                        ),
                         log,
                     )
-                else:
-                    report.failed[cell.name] = _error_text(error)
-                    bar.note(f"failed: {cell.name}: {report.failed[cell.name]}", log)
-                ended.add(cell)
-            bar.refresh(ended, report)
+                    pending[pool.submit(cell, deadline)] = cell
+                    started[cell] = time.monotonic()
+                if not pending:
+                    break
+                for handle, error in pool.finished(list(pending), timeout=POLL_S):
+                    cell = pending.pop(handle)
+                    attempts[cell] += 1
+                    took = f"{(time.monotonic() - started[cell]) / 60:.0f} min"
+                    if isinstance(error, FolderInUse):  # claimed since it was handed out: not a crash
+                        report.elsewhere.append(cell.name)
+                        bar.note(f"in use elsewhere: {cell.name}", log)
+                    elif isinstance(error, CellStopped | KeyboardInterrupt):
+                        report.stopped.append(cell.name)
+                        share = cell_progress(_run_dir(spec, cell))
+                        why = "at the time limit" if isinstance(error, CellStopped) else "by the interrupt"
+                        bar.note(f"stopped {why}: {cell.name} ({took}, checkpointed at {share:.0%})", log)
+                    elif error is not None and attempts[cell] <= retries and not stopping:
+                        queue.insert(0, cell)
+                        bar.note(f"crashed, to retry: {cell.name}: {_error_text(error)}", log)
+                        continue
+                    elif error is None:
+                        report.done.append(cell.name)
+                        evaluation = json.loads(_filed(spec, cell).read_text())
+                        bar.note(
+                            f"filed: {cell.name}: {evaluation['return_mean']:.2f} +- "
+                            f"{evaluation['return_std']:.2f} ({took})",
+                            log,
+                        )
+                    else:
+                        report.failed[cell.name] = _error_text(error)
+                        bar.note(f"failed: {cell.name}: {report.failed[cell.name]}", log)
+                    ended.add(cell)
+                bar.refresh(ended, report)
+            except KeyboardInterrupt:
+                if stopping or not pool.stop():  # a second one, or cells that cannot be waited for
+                    raise
+                stopping = True
+                bar.note(
+                    f"interrupted: {len(pending)} running cell(s) stop at their episode's end, with a "
+                    "checkpoint (interrupt again to stop at once)",
+                    log,
+                )
     finally:
         bar.close()
         pool.close()
+    if stopping:
+        raise KeyboardInterrupt
     report.deferred = [c.name for c in queue]
     return report
 
@@ -441,12 +457,27 @@ def _error_text(error: BaseException) -> str:
     return "".join(traceback.format_exception_only(error)).strip()
 
 
+def _stop_when_set(event: Any) -> None:
+    """A worker's watch on the sweep's stop: when `event` is set, its cell stops as at a first Ctrl-C
+    (a `kill` of the sweep alone reaches no worker; a Ctrl-C, reaching them all, sets it twice)."""
+    from idrl import interrupt
+
+    def watch() -> None:
+        event.wait()
+        interrupt.request()
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
 class LocalBackend:
     """A pool of worker processes on this machine (spawned: each imports torch afresh, one thread)."""
 
     def __init__(self, spec: SweepSpec, workers: int, address: str | None) -> None:
-        self.spec, self.slots = spec, workers
-        self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"))
+        context = get_context("spawn")
+        self.spec, self.slots, self.stopped = spec, workers, context.Event()
+        self.pool = ProcessPoolExecutor(
+            max_workers=workers, mp_context=context, initializer=_stop_when_set, initargs=(self.stopped,)
+        )
 
     def submit(self, cell: Cell, deadline: float | None) -> Future:
         return self.pool.submit(run_cell, self.spec, cell, deadline)
@@ -458,6 +489,11 @@ class LocalBackend:
         done, _ = wait(handles, timeout=timeout, return_when=FIRST_COMPLETED)
         for future in done:
             yield future, future.exception()
+
+    def stop(self) -> bool:
+        """Ask the running cells to stop at their episode's end; True: they will, wait for them."""
+        self.stopped.set()
+        return True
 
     def close(self) -> None:
         self.pool.shutdown(wait=True, cancel_futures=True)
@@ -495,6 +531,11 @@ class RayBackend:
                 yield ref, None
             except Exception as err:  # a crashed cell: reported and retried, the others go on
                 yield ref, err
+
+    def stop(self) -> bool:
+        """False: Ray's tasks cannot be asked to checkpoint first; they end with the sweep (its
+        driver), each to resume from its last checkpoint."""
+        return False
 
     def close(self) -> None:
         if self.started:
