@@ -62,6 +62,14 @@ def shielded() -> Iterator[None]:
         _shields -= 1
 
 
+def cooperate() -> None:
+    """Make the rest of the process one `cooperative()` section, the handler installed: for a pool's
+    worker, which a signal may reach between its tasks, where raising would kill it (and the pool)."""
+    global _depth
+    install(clear=False)
+    _depth += 1
+
+
 def _handler(signum: int, frame: FrameType | None) -> None:
     if _depth and not _requested.is_set():
         _requested.set()

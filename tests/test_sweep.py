@@ -18,6 +18,7 @@ from test_collect import refused
 from idrl.experiments.sweep import (
     FIT_QUANTILE,
     CellCosts,
+    LocalBackend,
     SweepProgress,
     SweepReport,
     SweepSpec,
@@ -335,6 +336,24 @@ def test_ctrl_c_stops_a_live_sweep_and_the_next_one_resumes(tmp_path: Path, whol
     report = sweep(spec, progress=False)
     assert report.done == [cell.name] and json.loads((folder / "result.json").read_text())["steps"] == 600
     assert not shown.exists()  # filing the finished cell removed its snapshot
+
+
+def test_a_signal_reaching_an_idle_worker_is_a_stop_request_not_a_crash(tmp_path: Path) -> None:
+    """Ctrl-C reaches every worker, also one between cells (its cell filed, none left for it): that
+    one must not die, for its pool's death would kill the cells still running without a checkpoint."""
+    import signal
+    import time
+
+    from idrl import interrupt
+
+    pool = LocalBackend(SweepSpec.load(write_spec(tmp_path)), 1, None)
+    try:
+        worker = pool.pool.submit(os.getpid).result(timeout=60)
+        os.kill(worker, signal.SIGINT)
+        time.sleep(1)
+        assert pool.pool.submit(interrupt.requested).result(timeout=60)  # alive, and asked to stop
+    finally:
+        pool.close()
 
 
 def test_a_cell_another_process_trains_is_left_to_it(tmp_path: Path) -> None:

@@ -457,10 +457,13 @@ def _error_text(error: BaseException) -> str:
     return "".join(traceback.format_exception_only(error)).strip()
 
 
-def _stop_when_set(event: Any) -> None:
-    """A worker's watch on the sweep's stop: when `event` is set, its cell stops as at a first Ctrl-C
-    (a `kill` of the sweep alone reaches no worker; a Ctrl-C, reaching them all, sets it twice)."""
+def _start_worker(event: Any) -> None:
+    """A worker's set-up: a first signal, reaching it in a cell or between two, only requests a stop
+    (`interrupt.cooperate`), and so does the sweep's `event` (a `kill` of the sweep alone reaches no
+    worker; a Ctrl-C reaches them all, and sets the stop twice)."""
     from idrl import interrupt
+
+    interrupt.cooperate()
 
     def watch() -> None:
         event.wait()
@@ -476,7 +479,7 @@ class LocalBackend:
         context = get_context("spawn")
         self.spec, self.slots, self.stopped = spec, workers, context.Event()
         self.pool = ProcessPoolExecutor(
-            max_workers=workers, mp_context=context, initializer=_stop_when_set, initargs=(self.stopped,)
+            max_workers=workers, mp_context=context, initializer=_start_worker, initargs=(self.stopped,)
         )
 
     def submit(self, cell: Cell, deadline: float | None) -> Future:
