@@ -567,8 +567,12 @@ def sweep_cmd(
     if dry_run:
         click.echo(describe(grid, workers, time_limit))
         return
-    report = sweep(grid, backend=backend, workers=workers, retries=retries, address=address,
-                   progress=not quiet, time_limit_s=time_limit, log=click.echo)  # fmt: skip
+    try:
+        report = sweep(grid, backend=backend, workers=workers, retries=retries, address=address,
+                       progress=not quiet, time_limit_s=time_limit, log=click.echo)  # fmt: skip
+    except KeyboardInterrupt:
+        click.echo("idrl: interrupted; run the same sweep again to resume its stopped cells", err=True)
+        raise click.exceptions.Exit(130) from None
     click.echo(
         f"sweep: {len(report.done)} filed now, {len(report.skipped)} filed before, {len(report.failed)} failed"
         + (f", {len(report.elsewhere)} left to the processes training them" if report.elsewhere else "")
@@ -663,12 +667,10 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point: run the command, turning bad input into one line and exit code 2."""
     interrupt.install()
     try:
-        cli.main(args=argv, prog_name="idrl", standalone_mode=False)
+        code = cli.main(args=argv, prog_name="idrl", standalone_mode=False)  # an Exit's code, or None
     except IdrlError as err:
         click.echo(f"idrl: error: {err}", err=True)
         return 2
-    except click.exceptions.Exit as done:
-        return done.exit_code
     except click.ClickException as err:
         click.echo(f"idrl: error: {err.format_message()} (see idrl --help)", err=True)
         return 2
@@ -678,7 +680,7 @@ def main(argv: list[str] | None = None) -> int:
             err=True,
         )
         return 130
-    return 0
+    return code if isinstance(code, int) else 0
 
 
 @datasets.command("make")

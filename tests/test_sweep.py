@@ -325,7 +325,7 @@ def test_ctrl_c_stops_a_live_sweep_and_the_next_one_resumes(tmp_path: Path, whol
     else:
         proc.terminate()  # SIGTERM to the sweep alone, as `kill PID` does
     out, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130 and "Traceback" not in err, err
+    assert proc.returncode == 130 and "Traceback" not in err and "run the same sweep again" in err, err
     assert not (folder / "result.json").exists()
     stopped_at = torch.load(folder / "checkpoint.pt", weights_only=True)["step"]
     assert 0 < stopped_at < 600 and stopped_at % 200 == 0  # at an episode's end (Pendulum-v1: 200 steps)
