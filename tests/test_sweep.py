@@ -338,6 +338,40 @@ def test_ctrl_c_stops_a_live_sweep_and_the_next_one_resumes(tmp_path: Path, whol
     assert not shown.exists()  # filing the finished cell removed its snapshot
 
 
+def test_an_interrupted_ray_sweep_lets_its_cells_checkpoint_at_an_episode_end(tmp_path: Path) -> None:
+    """On Ray a Ctrl-C of the sweep reaches its tasks through the sweep's stop flag (a cluster's
+    workers get no signal): each finishes its episode and checkpoints there, then the sweep raises."""
+    pytest.importorskip("ray")
+    import _thread
+    import threading
+    import time
+
+    import torch
+
+    idrl = {**TINY["idrl"], "checkpoint_every": 10_000}  # no checkpoint due before the end
+    spec = SweepSpec.load(write_spec(tmp_path, delays=[2], algos=["idrl"], steps=600, idrl=idrl))
+    cell = cells(spec)[0]
+    folder, running = _run_dir(spec, cell), threading.Event()
+    running.set()
+
+    def ctrl_c() -> None:  # once the cell is in its loop (first evaluation: step 120)
+        while running.is_set() and not (folder / "best").exists():
+            time.sleep(0.1)
+        if running.is_set():
+            _thread.interrupt_main()
+
+    threading.Thread(target=ctrl_c, daemon=True).start()
+    lines: list[str] = []
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            sweep(spec, backend="ray", workers=1, progress=False, log=lines.append)
+    finally:
+        running.clear()
+    stopped_at = torch.load(folder / "checkpoint.pt", weights_only=True)["step"]
+    assert 0 < stopped_at < 600 and stopped_at % 200 == 0 and not (folder / "result.json").exists()
+    assert re.search(rf"stopped by the interrupt: {re.escape(cell.name)} .*checkpointed at", lines[-1]), lines
+
+
 def test_a_signal_reaching_an_idle_worker_is_a_stop_request_not_a_crash(tmp_path: Path) -> None:
     """Ctrl-C reaches every worker, also one between cells (its cell filed, none left for it): that
     one must not die, for its pool's death would kill the cells still running without a checkpoint."""

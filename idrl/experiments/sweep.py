@@ -10,10 +10,12 @@ pool, one torch thread per cell) and ``ray`` (one task per cell, `pip install id
 A sweep with a time limit (a batch job's, a session's) starts only the cells that the filed runs
 of their kind say will finish in the time left, and stops the others at the limit, each at its
 episode's end with a checkpoint, so that the next sweep resumes them instead of starting afresh.
+A Ctrl-C or a kill stops the cells under way the same way (on both backends), and the sweep with them.
 """
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import itertools
 import json
@@ -222,15 +224,23 @@ class CellStopped(Exception):
     """A cell stopped at the sweep's time limit, checkpointed (bc: to start afresh): not a crash."""
 
 
-def run_cell(spec: SweepSpec, cell: Cell, deadline: float | None = None) -> str:
+class CellInterrupted(Exception):
+    """A cell stopped by a Ctrl-C or a kill (of the sweep, or of its worker), checkpointed at its
+    episode's end (an Exception, not a KeyboardInterrupt: Ray reads that as a cancelled task)."""
+
+
+def run_cell(spec: SweepSpec, cell: Cell, deadline: float | None = None, stop_flag: Any = None) -> str:
     """Train (or resume, or only file) one cell, then file it; runs in a worker process. At
-    `deadline` (time.time()) training stops as at Ctrl-C and the cell raises CellStopped."""
+    `deadline` (time.time()) training stops as at Ctrl-C and the cell raises CellStopped; once the
+    sweep's `stop_flag` (a Ray task's `_StopFlag`) is set, or at a signal, it raises CellInterrupted."""
     import torch
 
     from idrl import interrupt
     from idrl.experiments.report import archive, snapshot
 
     interrupt.install(clear=False)  # Ctrl-C reaches the workers too: each checkpoints at its episode's end
+    if stop_flag is not None:
+        threading.Thread(target=_request_stop_at, args=(stop_flag,), daemon=True).start()
     torch.set_num_threads(1)
     folder, filed = _run_dir(spec, cell), _filed(spec, cell)
     if filed.exists():  # filed since the sweep started (by a second sweep, say)
@@ -251,7 +261,7 @@ def run_cell(spec: SweepSpec, cell: Cell, deadline: float | None = None) -> str:
                     snapshot(folder, Path(spec.results))  # its curve so far, for the report
             if deadline is not None and time.time() >= deadline:
                 raise CellStopped(cell.name) from None
-            raise
+            raise CellInterrupted(cell.name) from None
         finally:
             if timer is not None:
                 timer.cancel()
@@ -413,7 +423,7 @@ def sweep(
                     if isinstance(error, FolderInUse):  # claimed since it was handed out: not a crash
                         report.elsewhere.append(cell.name)
                         bar.note(f"in use elsewhere: {cell.name}", log)
-                    elif isinstance(error, CellStopped | KeyboardInterrupt):
+                    elif isinstance(error, CellStopped | CellInterrupted | KeyboardInterrupt):
                         report.stopped.append(cell.name)
                         share = cell_progress(_run_dir(spec, cell))
                         why = "at the time limit" if isinstance(error, CellStopped) else "by the interrupt"
@@ -502,6 +512,31 @@ class LocalBackend:
         self.pool.shutdown(wait=True, cancel_futures=True)
 
 
+class _StopFlag:
+    """A Ray actor holding a sweep's stop: its tasks wait on it (async: many waits, then one set)."""
+
+    def __init__(self) -> None:
+        self.event = asyncio.Event()
+
+    async def set(self) -> None:
+        self.event.set()
+
+    async def wait(self) -> None:
+        await self.event.wait()
+
+
+def _request_stop_at(flag: Any) -> None:
+    """A Ray task's watch: once the sweep's `flag` is set (or gone with its sweep), its cell stops
+    as at a first Ctrl-C."""
+    import ray
+
+    from idrl import interrupt
+
+    with contextlib.suppress(ray.exceptions.RayError):
+        ray.get(flag.wait.remote())
+    interrupt.request()
+
+
 class RayBackend:
     """One Ray task per cell, on a local Ray started here (`workers` CPUs) or on a cluster (`address`)."""
 
@@ -518,13 +553,14 @@ class RayBackend:
             ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False,
                      log_to_driver=False)  # fmt: skip
         self.task = ray.remote(num_cpus=1, max_retries=0)(run_cell)
+        self.flag = ray.remote(num_cpus=0)(_StopFlag).remote()  # the sweep's stop, for its tasks
         # cells at once: one per CPU, of this Ray or of the cluster joined
         self.slots = (
             workers if self.started and not address else int(ray.cluster_resources().get("CPU", workers))
         )
 
     def submit(self, cell: Cell, deadline: float | None) -> Any:
-        return self.task.remote(self.spec, cell, deadline)
+        return self.task.remote(self.spec, cell, deadline, self.flag)
 
     def finished(self, handles: list[Any], timeout: float) -> Iterator[tuple[Any, BaseException | None]]:
         done, _ = self.ray.wait(handles, num_returns=1, timeout=timeout)
@@ -536,9 +572,9 @@ class RayBackend:
                 yield ref, err
 
     def stop(self) -> bool:
-        """False: Ray's tasks cannot be asked to checkpoint first; they end with the sweep (its
-        driver), each to resume from its last checkpoint."""
-        return False
+        """Ask the running cells to stop at their episode's end; True: they will, wait for them."""
+        self.flag.set.remote()
+        return True
 
     def close(self) -> None:
         if self.started:
