@@ -372,6 +372,37 @@ def test_an_interrupted_ray_sweep_lets_its_cells_checkpoint_at_an_episode_end(tm
     assert re.search(rf"stopped by the interrupt: {re.escape(cell.name)} .*checkpointed at", lines[-1]), lines
 
 
+def test_a_worker_interrupted_alone_stops_the_sweep(tmp_path: Path) -> None:
+    """A Ctrl-C or kill of one worker process (not the sweep's): its cell checkpoints at its
+    episode's end, and the sweep stops rather than hand that worker, which stops each cell it is
+    given, the cells left."""
+    import signal
+    import threading
+    import time
+
+    idrl = {**TINY["idrl"], "checkpoint_every": 10_000}
+    spec = SweepSpec.load(write_spec(tmp_path, algos=["idrl"], steps=600, idrl=idrl))
+    first, second = cells(spec)
+    folder = _run_dir(spec, first)
+
+    def kill_worker() -> None:  # once the cell is in its loop; its folder's owner is the worker
+        deadline = time.time() + 120
+        while not (folder / "best").exists() and time.time() < deadline:
+            time.sleep(0.1)
+        os.kill(int((folder / OWNER).read_text().split()[1]), signal.SIGINT)
+
+    threading.Thread(target=kill_worker, daemon=True).start()
+    lines: list[str] = []
+    with pytest.raises(KeyboardInterrupt):
+        sweep(spec, workers=1, progress=False, log=lines.append)
+    assert [line.split(" ", 1)[1].split(":")[0] for line in lines] == [
+        "started",
+        "stopped by the interrupt",
+        "interrupted",
+    ]
+    assert (folder / "checkpoint.pt").exists() and not _run_dir(spec, second).exists()
+
+
 def test_a_signal_reaching_an_idle_worker_is_a_stop_request_not_a_crash(tmp_path: Path) -> None:
     """Ctrl-C reaches every worker, also one between cells (its cell filed, none left for it): that
     one must not die, for its pool's death would kill the cells still running without a checkpoint."""

@@ -428,6 +428,9 @@ def sweep(
                         share = cell_progress(_run_dir(spec, cell))
                         why = "at the time limit" if isinstance(error, CellStopped) else "by the interrupt"
                         bar.note(f"stopped {why}: {cell.name} ({took}, checkpointed at {share:.0%})", log)
+                        if not stopping and not isinstance(error, CellStopped):
+                            ended.add(cell)  # its worker alone was interrupted, and would stop each
+                            raise KeyboardInterrupt  # cell it is handed next: the sweep stops with it
                     elif error is not None and attempts[cell] <= retries and not stopping:
                         queue.insert(0, cell)
                         bar.note(f"crashed, to retry: {cell.name}: {_error_text(error)}", log)
@@ -446,9 +449,10 @@ def sweep(
                     ended.add(cell)
                 bar.refresh(ended, report)
             except KeyboardInterrupt:
-                if stopping or not pool.stop():  # a second one, or cells that cannot be waited for
+                if stopping:  # a second one: at once
                     raise
                 stopping = True
+                pool.stop()
                 bar.note(
                     f"interrupted: {len(pending)} running cell(s) stop at their episode's end, with a "
                     "checkpoint (interrupt again to stop at once)",
@@ -503,10 +507,9 @@ class LocalBackend:
         for future in done:
             yield future, future.exception()
 
-    def stop(self) -> bool:
-        """Ask the running cells to stop at their episode's end; True: they will, wait for them."""
+    def stop(self) -> None:
+        """Ask the running cells to stop at their episode's end (then wait for them)."""
         self.stopped.set()
-        return True
 
     def close(self) -> None:
         self.pool.shutdown(wait=True, cancel_futures=True)
@@ -571,10 +574,9 @@ class RayBackend:
             except Exception as err:  # a crashed cell: reported and retried, the others go on
                 yield ref, err
 
-    def stop(self) -> bool:
-        """Ask the running cells to stop at their episode's end; True: they will, wait for them."""
+    def stop(self) -> None:
+        """Ask the running cells to stop at their episode's end (then wait for them)."""
         self.flag.set.remote()
-        return True
 
     def close(self) -> None:
         if self.started:
