@@ -209,6 +209,28 @@ def test_the_cpu_hours_left_are_costed_from_the_filed_runs(tmp_path: Path) -> No
     assert hours_left(spec, cells(spec)) == (1.0, ["bc Pendulum-v1"])  # median 2 h, half done
 
 
+def test_a_cell_is_costed_by_the_runs_filed_on_this_cpu_once_there_are_enough(tmp_path: Path) -> None:
+    spec = SweepSpec.load(write_spec(tmp_path))
+    idrl = next(c for c in cells(spec) if c.algo == "idrl")
+    others = Path(spec.results) / "runs" / "idrl" / "elsewhere"
+
+    def filed(i: int, wall: float, cpu: str) -> None:
+        (others / f"n1-s{i}").mkdir(parents=True)
+        result = {"env_id": "Pendulum-v1", "wall_s": wall, "hardware": {"cpu": cpu}}
+        (others / f"n1-s{i}" / "result.json").write_text(json.dumps(result))
+
+    for i in range(4):
+        filed(i, 1000, "fast")
+    filed(4, 1500, "slow")
+    filed(5, 1600, "slow")
+    assert CellCosts(spec, 0.5, cpu="slow")(idrl) == 1000  # 2 on this CPU: all 6 count
+    assert CellCosts(spec, 0.5, cpu="fast")(idrl) == 1000
+    filed(6, 1700, "slow")
+    assert CellCosts(spec, 0.5, cpu="slow")(idrl) == 1600  # 3 on this CPU: those alone
+    assert CellCosts(spec, 0.5, cpu="fast")(idrl) == 1000
+    assert CellCosts(spec, 0.75, cpu="other")(idrl) == 1600  # none on it: all 7
+
+
 def test_under_a_time_limit_a_cell_starts_only_if_its_kind_fits_in_the_time_left(tmp_path: Path) -> None:
     spec = SweepSpec.load(write_spec(tmp_path))
     grid = cells(spec)

@@ -37,6 +37,7 @@ from idrl.delay import check_delay
 from idrl.envs import check_env_id
 from idrl.errors import IdrlError
 from idrl.fileutil import FolderInUse, activity, holder
+from idrl.provenance import hardware
 from idrl.train.logger import last_step, latest
 from idrl.train.loop import default_run_dir
 
@@ -46,6 +47,7 @@ POLL_S = 10.0  # how often the progress bar reads the running cells' folders
 # Under a time limit a cell starts only if this quantile of its kind's wall times fits in the time
 # left: the median would let half of those started overrun (their wall times spread by 2x here).
 FIT_QUANTILE = 0.75
+SAME_CPU = 3  # filed runs of a kind on this CPU that are enough to cost it by them alone
 
 
 @dataclass(frozen=True)
@@ -606,10 +608,14 @@ def cell_state(spec: SweepSpec, cell: Cell) -> str:
 class CellCosts:
     """The wall seconds a cell still needs: the `quantile` of the wall times of the filed runs of its
     algorithm and task (any delay or demonstration count), less the share of its budget done; None
-    where nothing of its kind is filed to cost it by."""
+    where nothing of its kind is filed to cost it by. Where SAME_CPU runs or more of its kind were
+    filed on this machine's CPU (`cpu`: its result.json's hardware), only those count: one CPU here
+    ran the same cells up to 1.5x slower than another, and a cost from the faster one let cells
+    start that the time limit then stopped."""
 
-    def __init__(self, spec: SweepSpec, quantile: float = 0.5) -> None:
+    def __init__(self, spec: SweepSpec, quantile: float = 0.5, cpu: str | None = None) -> None:
         self.spec, self.quantile = spec, quantile
+        self.cpu = str(hardware()["cpu"]) if cpu is None else cpu
         self.walls: dict[tuple[str, str], list[float]] = {}
 
     def kind(self, cell: Cell) -> tuple[str, str]:
@@ -619,13 +625,13 @@ class CellCosts:
     def __call__(self, cell: Cell) -> float | None:
         key = self.kind(cell)
         if key not in self.walls:
-            results = (
-                json.loads(p.read_text())
+            results = [
+                r
                 for p in (Path(self.spec.results) / "runs" / key[0]).glob("*/*/result.json")
-            )
-            self.walls[key] = sorted(
-                r["wall_s"] for r in results if r.get("env_id") == cell.task and "wall_s" in r
-            )
+                if (r := json.loads(p.read_text())).get("env_id") == cell.task and "wall_s" in r
+            ]
+            here = [r for r in results if r.get("hardware", {}).get("cpu") == self.cpu]
+            self.walls[key] = sorted(r["wall_s"] for r in (here if len(here) >= SAME_CPU else results))
         walls = self.walls[key]
         if not walls:
             return None
@@ -687,7 +693,8 @@ def describe(spec: SweepSpec, workers: int = 1, time_limit_s: float | None = Non
     hours, unknown = hours_left(spec, grid)
     left = (
         [
-            f"about {hours:.1f} CPU-hours (each cell at the median wall time of the filed runs of its algorithm and task)"
+            f"about {hours:.1f} CPU-hours (each cell at the median wall time of the filed runs of its "
+            f"algorithm and task, on this CPU where {SAME_CPU} or more are)"
         ]
         if hours
         else []
