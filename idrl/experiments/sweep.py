@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import functools
 import itertools
 import json
 import os
@@ -242,7 +243,7 @@ def run_cell(spec: SweepSpec, cell: Cell, deadline: float | None = None, stop_fl
 
     interrupt.install(clear=False)  # Ctrl-C reaches the workers too: each checkpoints at its episode's end
     if stop_flag is not None:
-        threading.Thread(target=_request_stop_at, args=(stop_flag,), daemon=True).start()
+        _stop_once(functools.partial(_wait_for, stop_flag))
     torch.set_num_threads(1)
     folder, filed = _run_dir(spec, cell), _filed(spec, cell)
     if filed.exists():  # filed since the sweep started (by a second sweep, say)
@@ -404,16 +405,11 @@ def sweep(
                         continue
                     share = cell_progress(_run_dir(spec, cell))
                     need = None if deadline is None else cost(cell)
-                    bar.note(
-                        f"started: {cell.name}"
-                        + (f" (resumed at {share:.0%})" if share else "")
-                        + (
-                            ""
-                            if need is None
-                            else f" (about {need / 60:.0f} min by the filed runs of its kind)"
-                        ),
-                        log,
+                    resumed = f" (resumed at {share:.0%})" if share else ""
+                    costed = (
+                        "" if need is None else f" (about {need / 60:.0f} min by the filed runs of its kind)"
                     )
+                    bar.note(f"started: {cell.name}{resumed}{costed}", log)
                     pending[pool.submit(cell, deadline)] = cell
                     started[cell] = time.monotonic()
                 if not pending:
@@ -421,34 +417,18 @@ def sweep(
                 for handle, error in pool.finished(list(pending), timeout=POLL_S):
                     cell = pending.pop(handle)
                     attempts[cell] += 1
+                    crashed = error is not None and not isinstance(error, _ENDS)
+                    retry = crashed and attempts[cell] <= retries and not stopping
                     took = f"{(time.monotonic() - started[cell]) / 60:.0f} min"
-                    if isinstance(error, FolderInUse):  # claimed since it was handed out: not a crash
-                        report.elsewhere.append(cell.name)
-                        bar.note(f"in use elsewhere: {cell.name}", log)
-                    elif isinstance(error, CellStopped | CellInterrupted | KeyboardInterrupt):
-                        report.stopped.append(cell.name)
-                        share = cell_progress(_run_dir(spec, cell))
-                        why = "at the time limit" if isinstance(error, CellStopped) else "by the interrupt"
-                        bar.note(f"stopped {why}: {cell.name} ({took}, checkpointed at {share:.0%})", log)
-                        if not stopping and not isinstance(error, CellStopped):
-                            ended.add(cell)  # its worker alone was interrupted, and would stop each
-                            raise KeyboardInterrupt  # cell it is handed next: the sweep stops with it
-                    elif error is not None and attempts[cell] <= retries and not stopping:
+                    bar.note(_settle(spec, cell, error, retry, took, report), log)
+                    if retry:
                         queue.insert(0, cell)
-                        bar.note(f"crashed, to retry: {cell.name}: {_error_text(error)}", log)
                         continue
-                    elif error is None:
-                        report.done.append(cell.name)
-                        evaluation = json.loads(_filed(spec, cell).read_text())
-                        bar.note(
-                            f"filed: {cell.name}: {evaluation['return_mean']:.2f} +- "
-                            f"{evaluation['return_std']:.2f} ({took})",
-                            log,
-                        )
-                    else:
-                        report.failed[cell.name] = _error_text(error)
-                        bar.note(f"failed: {cell.name}: {report.failed[cell.name]}", log)
                     ended.add(cell)
+                    if isinstance(error, CellInterrupted | KeyboardInterrupt) and not stopping:
+                        # its worker alone was interrupted, and would stop each cell it is handed
+                        # next: the sweep stops with it
+                        raise KeyboardInterrupt
                 bar.refresh(ended, report)
             except KeyboardInterrupt:
                 if stopping:  # a second one: at once
@@ -469,6 +449,34 @@ def sweep(
     return report
 
 
+_ENDS = (FolderInUse, CellStopped, CellInterrupted, KeyboardInterrupt)  # ends that are not crashes
+
+
+def _settle(
+    spec: SweepSpec, cell: Cell, error: BaseException | None, retry: bool, took: str, report: SweepReport
+) -> str:
+    """Record a cell that ended (`error`: None, or why not) in `report`, as the line to log: filed,
+    stopped (with a checkpoint, to resume), in use elsewhere (claimed by another process after it
+    was handed out), crashed and to `retry`, or failed."""
+    if isinstance(error, FolderInUse):
+        report.elsewhere.append(cell.name)
+        return f"in use elsewhere: {cell.name}"
+    if isinstance(error, CellStopped | CellInterrupted | KeyboardInterrupt):
+        report.stopped.append(cell.name)
+        why = "at the time limit" if isinstance(error, CellStopped) else "by the interrupt"
+        share = cell_progress(_run_dir(spec, cell))
+        return f"stopped {why}: {cell.name} ({took}, checkpointed at {share:.0%})"
+    if error is None:
+        report.done.append(cell.name)
+        evaluation = json.loads(_filed(spec, cell).read_text())
+        mean, std = evaluation["return_mean"], evaluation["return_std"]
+        return f"filed: {cell.name}: {mean:.2f} +- {std:.2f} ({took})"
+    if retry:
+        return f"crashed, to retry: {cell.name}: {_error_text(error)}"
+    report.failed[cell.name] = _error_text(error)
+    return f"failed: {cell.name}: {report.failed[cell.name]}"
+
+
 def _error_text(error: BaseException) -> str:
     return "".join(traceback.format_exception_only(error)).strip()
 
@@ -480,9 +488,16 @@ def _start_worker(event: Any) -> None:
     from idrl import interrupt
 
     interrupt.cooperate()
+    _stop_once(event.wait)
+
+
+def _stop_once(wait: Callable[[], object]) -> None:
+    """Watch, in a thread, for the sweep's stop: once `wait` returns, this process's cell stops
+    as at a first Ctrl-C."""
+    from idrl import interrupt
 
     def watch() -> None:
-        event.wait()
+        wait()
         interrupt.request()
 
     threading.Thread(target=watch, daemon=True).start()
@@ -530,16 +545,12 @@ class _StopFlag:
         await self.event.wait()
 
 
-def _request_stop_at(flag: Any) -> None:
-    """A Ray task's watch: once the sweep's `flag` is set (or gone with its sweep), its cell stops
-    as at a first Ctrl-C."""
+def _wait_for(flag: Any) -> None:
+    """Wait until a sweep's `_StopFlag` is set, or gone with its sweep."""
     import ray
-
-    from idrl import interrupt
 
     with contextlib.suppress(ray.exceptions.RayError):
         ray.get(flag.wait.remote())
-    interrupt.request()
 
 
 class RayBackend:
