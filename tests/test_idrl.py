@@ -203,8 +203,16 @@ def test_a_run_older_than_a_config_field_resumes_while_the_field_keeps_its_defau
 def test_resume_repeats_the_run_exactly(pendulum_dataset: str, tmp_path: Path, algo: str) -> None:
     train_idrl(tiny(pendulum_dataset, 600, algo=algo), tmp_path / "straight", progress=False)
     train_idrl(tiny(pendulum_dataset, 300, algo=algo), tmp_path / "resumed", progress=False)
-    train_idrl(tiny(pendulum_dataset, 600, algo=algo), tmp_path / "resumed", resume=True, progress=False)
+    result = train_idrl(
+        tiny(pendulum_dataset, 600, algo=algo), tmp_path / "resumed", resume=True, progress=False
+    )
     assert_same_policy(tmp_path / "straight" / "policy", tmp_path / "resumed" / "policy")
+    segments = result["segments"]  # where and under what code each stretch of the run trained
+    assert [s["steps"] for s in segments] == [[0, 200], [200, 600]]  # its checkpoint: the episode end
+    assert all(
+        s["cpu"] == result["hardware"]["cpu"] and s["git_commit"] == result["git_commit"] for s in segments
+    )
+    assert sum(s["wall_s"] for s in segments) == pytest.approx(result["wall_s"])
 
 
 def test_a_stop_request_checkpoints_at_the_episode_end_and_resumes_exactly(

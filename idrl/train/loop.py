@@ -218,11 +218,13 @@ def _run(
     pre_actions = parse_pre_actions(loop.pre_actions)
     env = make_env(loop.env_id, loop.delay, observation=loop.observation, pre_actions=pre_actions.value)
     rng = np.random.default_rng(loop.seed)
-    step, episode, best, wall = 0, 0, -np.inf, 0.0
+    step, episode, best, wall, segments = 0, 0, -np.inf, 0.0, []
     ckpt_path = run_dir / "checkpoint.pt"
     if resume:
         state = load_checkpoint(ckpt_path)
         step, episode, best, wall = state["step"], state["episode"], state["best"], state["wall_s"]
+        # a checkpoint older than the segments: its steps so far as one, machine and code unknown
+        segments = state.get("segments", [{"steps": [0, step], "wall_s": wall}])
         if step > loop.steps:
             raise IdrlError(f"{run_dir}'s checkpoint is at step {step}: resume with --steps {step} or more")
         agent.load_state_dict(state)
@@ -231,8 +233,20 @@ def _run(
         # another policy than best/ until the new one is written
         (run_dir / "result.json").unlink(missing_ok=True)
     logger = RunLogger(run_dir, resume_step=step if resume else None)
-    started = time.perf_counter()
+    started, first, cpu = time.perf_counter(), step, str(hardware()["cpu"])
     last_ckpt, ep_ret, ep_len = step, 0.0, 0
+
+    def trained() -> list[dict[str, Any]]:
+        """The run's training segments to now, each with its steps, wall time, CPU and code: a run
+        resumed elsewhere spans machines (which time its steps differently) and commits."""
+        now = {
+            "steps": [first, step],
+            "wall_s": time.perf_counter() - started,
+            "cpu": cpu,
+            "git_commit": commit,
+        }
+        return [*segments, now]
+
     eval_step, last_eval = state.get("last_eval", (-1, float("nan"))) if resume else (-1, float("nan"))
     metrics: dict[str, float] | None = None
     reached = False  # the validation return reached loop.stop_at
@@ -293,6 +307,7 @@ def _run(
                             "best": best,
                             "last_eval": (eval_step, last_eval),
                             "wall_s": wall + time.perf_counter() - started,
+                            "segments": trained(),
                         },
                         ckpt_path,
                     )
@@ -315,6 +330,7 @@ def _run(
         "best_validation_return": best,
         **({"stop_at": loop.stop_at, "reached_stop_at": reached} if loop.stop_at is not None else {}),
         "wall_s": wall + time.perf_counter() - started,
+        "segments": trained(),
         "torch_threads": torch.get_num_threads(),
         "git_commit": commit,
         "hardware": hardware(),
