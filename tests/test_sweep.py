@@ -185,7 +185,10 @@ def test_bad_specs_are_refused(capsys, tmp_path: Path) -> None:
     code = main(["sweep", str(write_spec(tmp_path)), "--dry-run"])
     out = capsys.readouterr().out
     assert code == 0 and "# 4 cells (4 not started):" in out
-    assert "# left: not costed, nothing filed yet: bc Pendulum-v1, idrl Pendulum-v1" in out
+    assert (
+        "# left: 4 cells (idrl 2, bc 2); not costed, nothing filed yet: bc Pendulum-v1, idrl Pendulum-v1"
+        in out
+    )
     code = main(["sweep", str(write_spec(tmp_path)), "--dry-run", "--time-limit", "30m"])
     out = capsys.readouterr().out
     assert code == 0 and "# within 0.50 h on 2 workers, 2 cells would start" in out

@@ -24,6 +24,7 @@ import os
 import threading
 import time
 import traceback
+from collections import Counter
 from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass, field
@@ -702,14 +703,14 @@ def describe(spec: SweepSpec, workers: int = 1, time_limit_s: float | None = Non
         f"# {len(grid)} cell{'' if len(grid) == 1 else 's'} ({summary}):",
     ]
     hours, unknown = hours_left(spec, grid)
-    left = (
-        [
+    unfiled = Counter(c.algo for c in grid if not _filed(spec, c).exists())
+    by_algo = ", ".join(f"{algo} {n}" for algo, n in unfiled.items())
+    left = [f"{unfiled.total()} cell{'' if unfiled.total() == 1 else 's'} ({by_algo})"] if unfiled else []
+    if hours:
+        left.append(
             f"about {hours:.1f} CPU-hours (each cell at the median wall time of the filed runs of its "
             f"algorithm and task, on this CPU where {SAME_CPU} or more are)"
-        ]
-        if hours
-        else []
-    )
+        )
     if unknown:
         left.append(f"not costed, nothing filed yet: {', '.join(unknown)}")
     if left:
