@@ -575,6 +575,7 @@ def sweep_cmd(
         raise click.exceptions.Exit(130) from None
     click.echo(
         f"sweep: {len(report.done)} filed now, {len(report.skipped)} filed before, {len(report.failed)} failed"
+        + (f", {len(report.filed_elsewhere)} filed by other processes" if report.filed_elsewhere else "")
         + (f", {len(report.elsewhere)} left to the processes training them" if report.elsewhere else "")
         + (f", {len(report.stopped)} stopped at the time limit" if report.stopped else "")
         + (f", {len(report.deferred)} not started (would not fit)" if report.deferred else "")

@@ -464,3 +464,25 @@ def test_a_cell_another_process_trains_is_left_to_it(tmp_path: Path) -> None:
     evaluation = json.loads(_filed(spec, free).read_text())
     said = f"filed: {free.name}: {evaluation['return_mean']:.2f} +- {evaluation['return_std']:.2f}"
     assert re.search(re.escape(said) + r" \(\d+ min\)$", lines[2])
+
+
+def test_a_cell_left_to_another_process_and_filed_by_it_meanwhile_is_reported_so(
+    capsys, tmp_path: Path
+) -> None:
+    path = write_spec(tmp_path, algos=["bc"])
+    spec = SweepSpec.load(path)
+    busy, free = cells(spec)
+    folder = _run_dir(spec, busy)
+    folder.mkdir(parents=True)
+
+    def log(line: str) -> None:  # the other process files its cell while this sweep trains the other
+        print(line)
+        if "started: " in line:
+            _filed(spec, busy).parent.mkdir(parents=True)
+            _filed(spec, busy).write_text(json.dumps({"return_mean": 1.0, "return_std": 0.0}))
+
+    with subprocess.Popen(["sleep", "60"]) as other:
+        (folder / OWNER).write_text(f"{socket.gethostname()} {other.pid}")
+        report = sweep(spec, workers=1, progress=False, log=log)
+        other.kill()
+    assert report.filed_elsewhere == [busy.name] and not report.elsewhere and report.done == [free.name]

@@ -343,6 +343,7 @@ class SweepReport:
     skipped: list[str] = field(default_factory=list)  # filed before
     failed: dict[str, str] = field(default_factory=dict)  # cell -> its last error
     elsewhere: list[str] = field(default_factory=list)  # trained by another process (another sweep, say)
+    filed_elsewhere: list[str] = field(default_factory=list)  # of those, filed by it before this sweep ended
     stopped: list[str] = field(default_factory=list)  # stopped at the time limit, to resume
     deferred: list[str] = field(default_factory=list)  # not started: would not have fitted in the time left
 
@@ -447,6 +448,9 @@ def sweep(
     if stopping:
         raise KeyboardInterrupt
     report.deferred = [c.name for c in queue]
+    filed = {c.name for c in todo if _filed(spec, c).exists()}
+    report.filed_elsewhere = [n for n in report.elsewhere if n in filed]
+    report.elsewhere = [n for n in report.elsewhere if n not in filed]
     return report
 
 
