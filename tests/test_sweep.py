@@ -466,11 +466,8 @@ def test_a_cell_another_process_trains_is_left_to_it(tmp_path: Path) -> None:
     assert re.search(re.escape(said) + r" \(\d+ min\)$", lines[2])
 
 
-def test_a_cell_left_to_another_process_and_filed_by_it_meanwhile_is_reported_so(
-    capsys, tmp_path: Path
-) -> None:
-    path = write_spec(tmp_path, algos=["bc"])
-    spec = SweepSpec.load(path)
+def test_a_cell_left_to_another_process_and_filed_by_it_meanwhile_is_reported_so(tmp_path: Path) -> None:
+    spec = SweepSpec.load(write_spec(tmp_path, algos=["bc"]))
     busy, free = cells(spec)
     folder = _run_dir(spec, busy)
     folder.mkdir(parents=True)

@@ -448,9 +448,9 @@ def sweep(
     if stopping:
         raise KeyboardInterrupt
     report.deferred = [c.name for c in queue]
-    filed = {c.name for c in todo if _filed(spec, c).exists()}
-    report.filed_elsewhere = [n for n in report.elsewhere if n in filed]
-    report.elsewhere = [n for n in report.elsewhere if n not in filed]
+    # the cells left to other processes that those filed meanwhile (only theirs are read again)
+    report.filed_elsewhere = [c.name for c in todo if c.name in report.elsewhere and _filed(spec, c).exists()]
+    report.elsewhere = [n for n in report.elsewhere if n not in report.filed_elsewhere]
     return report
 
 
