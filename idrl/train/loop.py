@@ -321,6 +321,7 @@ def _run(
     logger.close()
     env.close()
     save_policy(agent.policy(), run_dir / "policy")
+    segments = trained()
     result = {
         "env_id": loop.env_id,
         "delay": loop.delay,
@@ -329,8 +330,8 @@ def _run(
         "final_validation_return": last_eval,
         "best_validation_return": best,
         **({"stop_at": loop.stop_at, "reached_stop_at": reached} if loop.stop_at is not None else {}),
-        "wall_s": wall + time.perf_counter() - started,
-        "segments": trained(),
+        "wall_s": sum(s["wall_s"] for s in segments),  # the same clock reading as its last segment
+        "segments": segments,
         "torch_threads": torch.get_num_threads(),
         "git_commit": commit,
         "hardware": hardware(),
