@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import socket
 import subprocess
@@ -12,6 +13,8 @@ from helpers import collect_both
 from idrl_cli.main import main
 from test_collect import refused
 
+from idrl.data.loader import load_dataset
+from idrl.data.manifest import content_checksum
 from idrl.fileutil import OWNER
 
 
@@ -87,6 +90,9 @@ def test_train_then_eval(capsys, dataset: str, tmp_path: Path) -> None:
         ["train", "--dataset", dataset, "--out", str(out), "--steps", "300", "--eval-every", "300", "--quiet"]
     )
     assert code == 0 and (out / "policy" / "policy.json").exists() and (out / "config.json").exists()
+    # which demonstrations it learnt from: the content checksum, not just the id
+    result = json.loads((out / "result.json").read_text())
+    assert result["dataset_checksum"] == content_checksum(load_dataset(dataset))
     code = main(["eval", "--policy", str(out / "policy"), "--episodes", "2"])
     assert code == 0 and "idrl InvertedPendulum-v4 D=2: return" in capsys.readouterr().out
 

@@ -374,7 +374,10 @@ def run_imitation(
     """`run_loop` for the learners from demonstrations (IDRL, DAC, AIRL): logs the normalised score
     (R - R_random) / (R_expert - R_random), R_expert the dataset's mean return and R_random a uniform
     policy's on the validation seeds, and writes result.json with the dataset, both references and
-    the final normalised score."""
+    the final normalised score. The dataset's content checksum goes in too: a dataset regenerated on
+    another CPU can differ in its low bits (docs/datasets.md), so its id alone does not say which
+    demonstrations a run learnt from."""
+    from idrl.data.manifest import content_checksum
     from idrl.delay import parse_pre_actions
     from idrl.envs import task_spaces
     from idrl.policy import RandomPolicy
@@ -392,8 +395,8 @@ def run_imitation(
 
     result = run_loop(agent, loop, run_dir, resume, progress, desc=f"{algo} {meta.env_id} D={loop.delay}",
                       on_eval=normalised)  # fmt: skip
-    result.update(algo=algo, dataset=data.name, n_traj=n_traj, expert_return=expert_return,
-                  random_return=random_return)  # fmt: skip
+    result.update(algo=algo, dataset=data.name, dataset_checksum=content_checksum(data), n_traj=n_traj,
+                  expert_return=expert_return, random_return=random_return)  # fmt: skip
     result["final_normalised_score"] = normalised(0, result["final_validation_return"])[
         "eval/normalised_score"
     ]
