@@ -65,7 +65,12 @@ def software_versions() -> dict[str, str]:
 
 
 def hardware() -> dict[str, object]:
-    """The machine a figure was measured on."""
+    """The machine a figure was measured on. `torch_cpu` is the instruction set torch's CPU kernels
+    dispatch to (AVX2, AVX512, ...): a matrix product rounds differently on another one, so a
+    network policy's actions, and the episodes a chaotic task grows from them, can differ across
+    CPUs on the same software."""
+    import torch
+
     cpu = platform.processor() or "?"
     try:
         with open("/proc/cpuinfo") as f:
@@ -78,6 +83,7 @@ def hardware() -> dict[str, object]:
         "cores": os.cpu_count(),
         "memory_gib": round(memory, 1),
         "platform": platform.platform(),
+        "torch_cpu": torch.backends.cpu.get_cpu_capability(),
     }
 
 

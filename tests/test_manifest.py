@@ -12,6 +12,7 @@ from idrl.data.manifest import (
     ManifestEntry,
     make,
     read_manifest,
+    recorded_hardware,
     standard_status,
     version_differences,
     write_manifest,
@@ -28,6 +29,7 @@ def test_make_records_then_reproduces_the_checksum(tmp_path: Path) -> None:
     assert matches is None
     recorded = read_manifest(manifest)[0]
     assert recorded.checksum == first and recorded.software["minari"] and recorded.subsets == {}
+    assert recorded.hardware == recorded_hardware() and recorded.hardware["torch_cpu"]
     _, second, matches = make(entry.id, str(tmp_path / "b"), manifest=manifest, progress=False)
     assert second == first and matches is True
     assert version_differences(recorded) == []
@@ -110,3 +112,37 @@ def test_make_names_the_software_a_differing_dataset_was_made_with(
             match="made with mujoco 0.0.1",
         )
         assert "install those versions" in line
+
+
+@pytest.mark.parametrize(
+    "hardware, match",
+    [
+        ({}, "does not say which CPU it was made on"),
+        ({"cpu": "Some Other CPU"}, "it was made on cpu Some Other CPU (here "),
+        (None, "on the same software and CPU: please report it"),  # None: this machine's
+    ],
+)
+def test_a_differing_dataset_on_the_same_software_names_the_cpu(
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture,
+    hardware: dict | None,
+    match: str,
+) -> None:
+    """Same versions, other bytes: torch's float kernels differ across CPUs, and the line says so."""
+    from test_collect import refused
+
+    from idrl.data import manifest as manifest_module
+    from idrl.provenance import software_versions
+
+    manifest = tmp_path / "manifest.json"
+    entry = ManifestEntry(id="idrl/pendulum-v1-d3-random-v0", env_id="Pendulum-v1", delay=3, episodes=2,
+                          num_envs=2, policy="random", pre_actions="random", checksum="sha256:0",
+                          software=software_versions(),
+                          hardware=recorded_hardware() if hardware is None else hardware)  # fmt: skip
+    write_manifest([entry], manifest)
+    monkeypatch.setattr(manifest_module, "MANIFEST", manifest)
+    line = refused(
+        capsys, "datasets", "make", entry.id, "--root", str(tmp_path / "r"), "--quiet", match=match
+    )
+    assert "install those versions" not in line

@@ -3,8 +3,9 @@
 ``datasets/manifest.json`` lists, per dataset: the id, task, delay, acting policy (``expert``: the
 shipped one, pinned by its weights' sha256), episodes, seed, vector envs, pre-episode convention,
 the 10- and 100-trajectory subsets (views: `choose_episodes(n, k, seed)`, nested), and, once
-recorded, the content checksum and the software versions it was made with. `make` regenerates a
-dataset from the shipped expert and compares checksums: equal on the same software versions.
+recorded, the content checksum and the software versions and CPU it was made with. `make`
+regenerates a dataset from the shipped expert and compares checksums: equal on the same software
+versions and CPU kernels (a network policy's float products round differently on another CPU).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import numpy as np
 from idrl.data.collect import CollectConfig, collect
 from idrl.data.loader import DelayedDataset, load_dataset
 from idrl.errors import IdrlError
-from idrl.provenance import software_versions
+from idrl.provenance import hardware, software_versions
 
 MANIFEST = Path(__file__).resolve().parents[2] / "datasets" / "manifest.json"
 SUBSETS = (10, 100)
@@ -52,6 +53,7 @@ class ManifestEntry:
     expert_sha256: str | None = None
     checksum: str | None = None
     software: dict[str, str] = field(default_factory=dict)
+    hardware: dict[str, str] = field(default_factory=dict)  # `recorded_hardware()`; {} if unrecorded
     command: str | None = None  # how to regenerate it; filled in on writing
 
     def collect_config(self, root: str | None, force: bool) -> CollectConfig:
@@ -129,6 +131,19 @@ def version_differences(entry: ManifestEntry) -> list[str]:
     ]
 
 
+def recorded_hardware() -> dict[str, str]:
+    """What of this machine a dataset's bytes can depend on: the CPU and torch's kernel set."""
+    here = hardware()
+    return {"cpu": str(here["cpu"]), "torch_cpu": str(here["torch_cpu"])}
+
+
+def hardware_differences(entry: ManifestEntry) -> list[str]:
+    """As `version_differences`, for the CPU `entry` was made on; [] when it was not recorded."""
+    here = recorded_hardware()
+    return [f"{name} {made} (here {here.get(name, '?')})" for name, made in entry.hardware.items()
+            if here.get(name) != made]  # fmt: skip
+
+
 def make(
     dataset_id: str,
     root: str | None = None,
@@ -139,7 +154,7 @@ def make(
 ) -> tuple[Path, str, bool | None]:
     """Regenerate a standard dataset; return its folder, its checksum, and whether it matches the
     manifest (None when the manifest has no checksum yet). With `record`, store checksum, software
-    versions, the expert's hash and the subsets in the manifest."""
+    versions, CPU, the expert's hash and the subsets in the manifest."""
     entry = find_entry(dataset_id, manifest)
     if entry.policy == "expert" and entry.expert_sha256 is not None:
         from idrl.experts.zoo import find_expert
@@ -161,8 +176,8 @@ def make(
 
         subsets = {str(k): {"n_traj": k, "seed": entry.seed} for k in SUBSETS if k < entry.episodes}
         recorded = replace(
-            entry, checksum=checksum, software=software_versions(), subsets=subsets,
-            expert_sha256=data.meta.policy.checkpoint_hash,
+            entry, checksum=checksum, software=software_versions(), hardware=recorded_hardware(),
+            subsets=subsets, expert_sha256=data.meta.policy.checkpoint_hash,
         )  # fmt: skip
         write_manifest([recorded if e.id == dataset_id else e for e in read_manifest(manifest)], manifest)
     return path, checksum, matches
