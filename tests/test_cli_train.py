@@ -137,6 +137,8 @@ def test_a_folder_in_use_is_refused_and_a_stale_claim_taken_over(
         ]
     )
     assert code == 0 and not (tmp_path / "bc" / OWNER).exists()
+    bc_result = json.loads((tmp_path / "bc" / "result.json").read_text())
+    assert bc_result["dataset_checksum"] == content_checksum(load_dataset(dataset))
 
 
 def test_claims_of_other_hosts_hold_and_release_keeps_others_claims(tmp_path: Path) -> None:

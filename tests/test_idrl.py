@@ -457,6 +457,28 @@ def test_paper_layout_tables_and_aggregate_from_a_fixture_folder(tmp_path: Path)
     assert "\\textbf{325.00 $\\pm$ 389.78 (4)}" in tex and tex.count("\\begin{table}") == 3
 
 
+def test_the_report_lists_the_dataset_checksums_the_runs_learnt_from(tmp_path: Path) -> None:
+    """Per dataset id: each recorded content checksum with its runs, and whether it is the manifest's."""
+    from idrl.data.manifest import find_entry
+    from idrl.experiments.report import read_results, render
+
+    dataset = "idrl/invertedpendulum-v4-d5-expert-v0"
+    manifests = find_entry(dataset).checksum
+    for seed, checksum in enumerate([manifests, manifests, "sha256:other", None]):
+        folder = tmp_path / "runs" / "idrl" / "ds-d5" / f"n10-s{seed}"
+        folder.mkdir(parents=True)
+        result = {"env_id": "InvertedPendulum-v4", "delay": 5, "n_traj": 10, "seed": seed, "dataset": dataset}
+        if checksum is not None:
+            result["dataset_checksum"] = checksum
+        (folder / "result.json").write_text(json.dumps(result))
+        (folder / "eval.json").write_text(json.dumps({"return_mean": 1.0, "return_std": 0.0}))
+    text = render(read_results(tmp_path))
+    assert "## Datasets the runs learnt from" in text
+    assert f"| {dataset} | `{manifests}` | 2 | yes |" in text
+    assert f"| {dataset} | `sha256:other` | 1 | no |" in text
+    assert f"| {dataset} | not recorded | 1 | - |" in text
+
+
 def airl_tiny(dataset: str, steps: int):
     from idrl.train.airl import AIRLConfig
     from idrl.train.ppo import PPOConfig

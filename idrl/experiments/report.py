@@ -17,7 +17,7 @@ import gzip
 import json
 import os
 import shutil
-from collections import defaultdict
+from collections import Counter, defaultdict
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -419,6 +419,38 @@ def _under_way_lines(results: Results, figures: list[Path], base: Path) -> list[
     return lines
 
 
+def _dataset_lines(groups: dict[tuple, list[dict]]) -> list[str]:
+    """Which demonstrations the filed runs learnt from: per dataset id, each content checksum its
+    runs recorded, beside the manifest's. A dataset regenerated on another CPU can differ (its
+    network policy rounds differently), so runs of one id may have learnt from other bytes."""
+    from idrl.data.manifest import read_manifest
+
+    listed = {e.id: e.checksum for e in read_manifest()}
+    used: dict[str, Counter] = defaultdict(Counter)
+    for runs in groups.values():
+        for r in runs:
+            if "dataset" in r["result"]:
+                used[r["result"]["dataset"]][r["result"].get("dataset_checksum")] += 1
+    if not used:
+        return []
+    lines = ["", "## Datasets the runs learnt from", "",
+             "Each run's result.json records the content checksum of the dataset it learnt from (runs filed",
+             "before that record have none). A standard dataset regenerated on another CPU can differ from",
+             "the manifest's bytes (datasets/README.md): such runs learnt from other episodes of the same expert.",
+             "", "| dataset | content checksum | runs | the manifest's |", "|---|---|---:|---|"]  # fmt: skip
+    for dataset, counts in sorted(used.items()):
+        for checksum, n in sorted(counts.items(), key=lambda kv: kv[0] or ""):
+            same = (
+                "-"
+                if checksum is None or dataset not in listed
+                else ("yes" if checksum == listed[dataset] else "no")
+            )
+            lines.append(
+                f"| {dataset} | {'not recorded' if checksum is None else f'`{checksum}`'} | {n} | {same} |"
+            )
+    return lines
+
+
 def render_latex(results: Results) -> str:
     """The paper-layout tables as LaTeX, from the result files alone."""
     return tables.latex(results.groups)
@@ -488,6 +520,7 @@ def render(
                 for k in ("random", "zero-action", "oracle")
             ]
             lines.append(f"| {r['env_id']} | {r['delay']} | {' | '.join(cells)} |")
+    lines += _dataset_lines(groups)
     base = Path(relative_to) if relative_to else Path(".")
     if figures:
         lines += ["", "## Learning curves", "",

@@ -21,6 +21,7 @@ from tqdm import tqdm
 
 from idrl import interrupt
 from idrl.data.loader import DelayedDataset, choose_episodes, load_dataset
+from idrl.data.manifest import content_checksum
 from idrl.data.samplers import AugmentedSampler, DelayedSampler
 from idrl.envs import task_spaces
 from idrl.errors import IdrlError
@@ -165,6 +166,7 @@ def _fit(
         "env_id": meta.env_id,
         "delay": meta.delay,
         "dataset": data.name,
+        "dataset_checksum": content_checksum(data),
         "n_traj": len(episodes),
         "train_episodes": len(train_eps),
         "validation_episodes": len(val_eps),
