@@ -17,7 +17,6 @@ from idrl import interrupt
 from idrl.errors import IdrlError
 
 if TYPE_CHECKING:
-    from idrl.data.manifest import ManifestEntry
     from idrl.experts.zoo import ZooEntry
     from idrl.hub.client import Pushed
 
@@ -693,7 +692,7 @@ def main(argv: list[str] | None = None) -> int:
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def datasets_make(dataset_id: str, root: str | None, force: bool, record: bool, quiet: bool) -> None:
     """Regenerate a standard dataset from the shipped expert and compare it with the manifest."""
-    from idrl.data.manifest import find_entry, make
+    from idrl.data.manifest import find_entry, make, why_it_differs
 
     entry = find_entry(dataset_id)  # as it was made: --record rewrites its versions
     path, checksum, matches = make(dataset_id, root, force, record, progress=not quiet)
@@ -704,29 +703,7 @@ def datasets_make(dataset_id: str, root: str | None, force: bool, record: bool, 
     }
     click.echo(f"wrote {path}\n{checksum}: {verdict[matches]}")
     if matches is False:
-        raise IdrlError(_why_it_differs(dataset_id, entry))
-
-
-def _why_it_differs(dataset_id: str, entry: ManifestEntry) -> str:
-    """The line for a regenerated standard dataset whose checksum is not the manifest's: the software
-    that differs first (installable), then the CPU (a network policy rounds differently on another)."""
-    from idrl.data.manifest import hardware_differences, recorded_hardware, version_differences
-
-    differs = f"{dataset_id} differs from the manifest's checksum"
-    if software := version_differences(entry):
-        return f"{differs}; it was made with {', '.join(software)}: install those versions to reproduce it bit for bit"
-    here = recorded_hardware()
-    if cpu := hardware_differences(entry):
-        made_on = f"it was made on {', '.join(cpu)}"
-    elif not entry.hardware:
-        made_on = f"the manifest does not say which CPU it was made on (here {here['cpu']}, torch_cpu {here['torch_cpu']})"
-    else:
-        return f"{differs} on the same software and CPU: please report it (its entry in datasets/manifest.json lists what was recorded)"
-    return (
-        f"{differs} on the same software versions; {made_on}: a network policy's float products round "
-        "differently on another CPU, so use the dataset as made here (runs record its checksum) or "
-        "regenerate it on such a CPU (datasets/README.md)"
-    )
+        raise IdrlError(why_it_differs(entry))
 
 
 def run() -> None:

@@ -483,3 +483,29 @@ def test_a_cell_left_to_another_process_and_filed_by_it_meanwhile_is_reported_so
         report = sweep(spec, workers=1, progress=False, log=log)
         other.kill()
     assert report.filed_elsewhere == [busy.name] and not report.elsewhere and report.done == [free.name]
+
+
+def test_a_standard_dataset_made_for_a_sweep_says_why_it_differs_from_the_manifest(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The sweep makes it, uses it as made (its runs record its checksum), and logs the one line."""
+    from idrl.data import manifest as manifest_module
+    from idrl.data.loader import resolve_dataset
+    from idrl.data.manifest import ManifestEntry, write_manifest
+    from idrl.experiments.sweep import prepare_datasets
+    from idrl.provenance import software_versions
+
+    dataset = "idrl/pendulum-v1-d2-random-v0"
+    entry = ManifestEntry(id=dataset, env_id="Pendulum-v1", delay=2, episodes=2, num_envs=2, policy="random",
+                          pre_actions="random", checksum="sha256:0", software=software_versions())  # fmt: skip
+    manifest = tmp_path / "manifest.json"
+    write_manifest([entry], manifest)
+    monkeypatch.setattr(manifest_module, "MANIFEST", manifest)
+    spec = SweepSpec.load(write_spec(tmp_path, delays=[2], dataset=dataset, make="manifest"))
+    lines: list[str] = []
+    prepare_datasets(spec, progress=False, log=lines.append)
+    resolve_dataset(dataset)  # made, and kept
+    assert len(lines) == 1 and lines[0].startswith(f"made {dataset} (sha256:")
+    assert "does not say which CPU it was made on" in lines[0]
+    prepare_datasets(spec, progress=False, log=lines.append)  # there already: nothing made, nothing said
+    assert len(lines) == 1

@@ -144,6 +144,26 @@ def hardware_differences(entry: ManifestEntry) -> list[str]:
             if here.get(name) != made]  # fmt: skip
 
 
+def why_it_differs(entry: ManifestEntry) -> str:
+    """The line for a dataset regenerated from `entry` (as recorded before the run) whose checksum is
+    not the manifest's: the software that differs first (installable), else the CPU."""
+    differs = f"{entry.id} differs from the manifest's checksum"
+    if software := version_differences(entry):
+        return f"{differs}; it was made with {', '.join(software)}: install those versions to reproduce it bit for bit"
+    here = recorded_hardware()
+    if cpu := hardware_differences(entry):
+        made_on = f"it was made on {', '.join(cpu)}"
+    elif not entry.hardware:
+        made_on = f"the manifest does not say which CPU it was made on (here {here['cpu']}, torch_cpu {here['torch_cpu']})"
+    else:
+        return f"{differs} on the same software and CPU: please report it (its entry in datasets/manifest.json lists what was recorded)"
+    return (
+        f"{differs} on the same software versions; {made_on}: a network policy's float products round "
+        "differently on another CPU, so use the dataset as made here (runs record its checksum) or "
+        "regenerate it on such a CPU (datasets/README.md)"
+    )
+
+
 def make(
     dataset_id: str,
     root: str | None = None,

@@ -160,8 +160,12 @@ def _filed(spec: SweepSpec, cell: Cell) -> Path:
     return Path(spec.results) / "runs" / folder.relative_to(spec.runs) / "eval.json"  # as `archive` files it
 
 
-def prepare_datasets(spec: SweepSpec, progress: bool = True) -> None:
-    """Make every dataset the grid needs, once, before cells start (so that no two cells race)."""
+def prepare_datasets(
+    spec: SweepSpec, progress: bool = True, log: Callable[[str], None] | None = None
+) -> None:
+    """Make every dataset the grid needs, once, before cells start (so that no two cells race). A
+    standard one that does not match the manifest's checksum is used as made, with a line to `log`
+    saying why (its runs record the checksum they learnt from)."""
     from idrl.data.loader import resolve_dataset
 
     for dataset, task, delay in sorted({(c.dataset, c.task, c.delay) for c in cells(spec)}):
@@ -172,9 +176,12 @@ def prepare_datasets(spec: SweepSpec, progress: bool = True) -> None:
             if spec.make == "none":
                 raise
         if spec.make == "manifest":
-            from idrl.data.manifest import make
+            from idrl.data.manifest import find_entry, make, why_it_differs
 
-            make(dataset, progress=progress)
+            entry = find_entry(dataset)  # as recorded: a mismatch is explained by what it was made with
+            _, checksum, matches = make(dataset, progress=progress)
+            if matches is False and log is not None:
+                log(f"made {dataset} ({checksum}): {why_it_differs(entry)}")
         elif spec.make.startswith("random:"):
             from idrl.data.collect import CollectConfig, collect
 
@@ -386,7 +393,7 @@ def sweep(
             todo.append(cell)
     if not todo:
         return report
-    prepare_datasets(spec, progress=progress)
+    prepare_datasets(spec, progress=progress, log=log)
     pool = (LocalBackend if backend == "local" else RayBackend)(spec, workers, address)
     attempts, ended, queue, pending, started = dict.fromkeys(todo, 0), set(), list(todo), {}, {}
     cost = CellCosts(spec, FIT_QUANTILE)
