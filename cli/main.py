@@ -688,21 +688,31 @@ def main(argv: list[str] | None = None) -> int:
 @click.argument("dataset_id")
 @_root_option
 @click.option("--force", is_flag=True, help="Replace an existing dataset with the same id.")
-@click.option("--record", is_flag=True, help="Store its checksum and software versions in the manifest.")
+@click.option(
+    "--record",
+    is_flag=True,
+    help="Store its checksum, software versions and CPU in the manifest (on its software but another CPU: "
+    "as that CPU's checksum).",
+)
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def datasets_make(dataset_id: str, root: str | None, force: bool, record: bool, quiet: bool) -> None:
     """Regenerate a standard dataset from the shipped expert and compare it with the manifest."""
-    from idrl.data.manifest import find_entry, make, why_it_differs
+    from idrl.data.manifest import find_entry, make, recorded_hardware, version_differences, why_it_differs
 
     entry = find_entry(dataset_id)  # as it was made: --record rewrites its versions
     path, checksum, matches = make(dataset_id, root, force, record, progress=not quiet)
     verdict = {
         None: "no checksum in the manifest yet",
-        True: "bit-identical to the manifest",
+        True: f"bit-identical to {entry.recorded_as(checksum)}",
         False: "DIFFERS from the manifest",
     }
     click.echo(f"wrote {path}\n{checksum}: {verdict[matches]}")
-    if matches is False:
+    if matches is False and record and not version_differences(entry):
+        here = recorded_hardware()
+        click.echo(
+            f"recorded in the manifest as its checksum on {here['cpu']} (torch_cpu {here['torch_cpu']})"
+        )
+    elif matches is False:
         raise IdrlError(why_it_differs(entry))
 
 

@@ -474,8 +474,8 @@ def test_the_report_lists_the_dataset_checksums_the_runs_learnt_from(tmp_path: P
         (folder / "eval.json").write_text(json.dumps({"return_mean": 1.0, "return_std": 0.0}))
     text = render(read_results(tmp_path))
     assert "## Datasets the runs learnt from" in text
-    assert f"| {dataset} | `{manifests}` | 2 | yes |" in text
-    assert f"| {dataset} | `sha256:other` | 1 | no |" in text
+    assert f"| {dataset} | `{manifests}` | 2 | the manifest's checksum |" in text
+    assert f"| {dataset} | `sha256:other` | 1 | not there |" in text
     assert f"| {dataset} | not recorded | 1 | - |" in text
 
 

@@ -146,3 +146,44 @@ def test_a_differing_dataset_on_the_same_software_names_the_cpu(
         capsys, "datasets", "make", entry.id, "--root", str(tmp_path / "r"), "--quiet", match=match
     )
     assert "install those versions" not in line
+
+
+def test_record_on_another_cpu_adds_its_checksum_and_keeps_the_manifests(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
+) -> None:
+    """Same software, other CPU, other bytes: --record adds this CPU's checksum, which then verifies;
+    a change of software replaces the record and drops the other CPUs' checksums (they were its)."""
+    from idrl_cli.main import main
+
+    from idrl.data import manifest as manifest_module
+    from idrl.provenance import software_versions
+
+    manifest = tmp_path / "manifest.json"
+    elsewhere = {"cpu": "Some Other CPU", "torch_cpu": "AVX512"}
+    entry = ManifestEntry(id="idrl/pendulum-v1-d3-random-v0", env_id="Pendulum-v1", delay=3, episodes=2,
+                          num_envs=2, policy="random", pre_actions="random", checksum="sha256:0",
+                          software=software_versions(), hardware=elsewhere)  # fmt: skip
+    write_manifest([entry], manifest)
+    monkeypatch.setattr(manifest_module, "MANIFEST", manifest)
+    args = ["datasets", "make", entry.id, "--quiet", "--root"]
+    assert main([*args, str(tmp_path / "a"), "--record"]) == 0
+    here = recorded_hardware()
+    assert f"recorded in the manifest as its checksum on {here['cpu']}" in capsys.readouterr().out
+    recorded = read_manifest(manifest)[0]
+    assert (recorded.checksum, recorded.hardware) == ("sha256:0", elsewhere)
+    [other] = recorded.other_cpus
+    assert other["hardware"] == here
+    assert main([*args, str(tmp_path / "b")]) == 0  # the same bytes again: verified against this CPU's
+    out = capsys.readouterr().out
+    assert f"{other['checksum']}: bit-identical to the manifest's checksum for {here['cpu']}" in out
+    _, _, matches = make(
+        entry.id, str(tmp_path / "c"), force=True, record=True, manifest=manifest, progress=False
+    )
+    assert matches is True and read_manifest(manifest)[0] == recorded  # a match records nothing new
+    stale = [{"checksum": "sha256:1", "hardware": {"cpu": "A Third CPU", "torch_cpu": "AVX2"}}]
+    write_manifest(
+        [replace(recorded, software={**recorded.software, "mujoco": "0.0.1"}, other_cpus=stale)], manifest
+    )
+    make(entry.id, str(tmp_path / "d"), record=True, manifest=manifest, progress=False)
+    renewed = read_manifest(manifest)[0]
+    assert renewed.checksum == other["checksum"] and renewed.hardware == here and renewed.other_cpus == []

@@ -14,6 +14,7 @@ import hashlib
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -54,7 +55,18 @@ class ManifestEntry:
     checksum: str | None = None
     software: dict[str, str] = field(default_factory=dict)
     hardware: dict[str, str] = field(default_factory=dict)  # `recorded_hardware()`; {} if unrecorded
+    # the checksum on other CPUs, same software: [{"checksum": ..., "hardware": recorded_hardware()}]
+    other_cpus: list[dict[str, Any]] = field(default_factory=list)
     command: str | None = None  # how to regenerate it; filled in on writing
+
+    def recorded_as(self, checksum: str) -> str | None:
+        """Which of this entry's records `checksum` is (the manifest's, or another CPU's), if any."""
+        if checksum == self.checksum:
+            return "the manifest's checksum"
+        for other in self.other_cpus:
+            if checksum == other["checksum"]:
+                return f"the manifest's checksum for {_cpu(other['hardware'])}"
+        return None
 
     def collect_config(self, root: str | None, force: bool) -> CollectConfig:
         return CollectConfig(
@@ -137,6 +149,10 @@ def recorded_hardware() -> dict[str, str]:
     return {"cpu": str(here["cpu"]), "torch_cpu": str(here["torch_cpu"])}
 
 
+def _cpu(recorded: dict[str, str]) -> str:
+    return f"{recorded['cpu']} (torch_cpu {recorded['torch_cpu']})"
+
+
 def hardware_differences(entry: ManifestEntry) -> list[str]:
     """As `version_differences`, for the CPU `entry` was made on; [] when it was not recorded."""
     here = recorded_hardware()
@@ -151,16 +167,16 @@ def why_it_differs(entry: ManifestEntry) -> str:
     if software := version_differences(entry):
         return f"{differs}; it was made with {', '.join(software)}: install those versions to reproduce it bit for bit"
     here = recorded_hardware()
+    if entry.hardware == here or any(o["hardware"] == here for o in entry.other_cpus):
+        return f"{differs} on the same software and CPU: please report it (its entry in datasets/manifest.json lists what was recorded)"
     if cpu := hardware_differences(entry):
         made_on = f"it was made on {', '.join(cpu)}"
-    elif not entry.hardware:
-        made_on = f"the manifest does not say which CPU it was made on (here {here['cpu']}, torch_cpu {here['torch_cpu']})"
     else:
-        return f"{differs} on the same software and CPU: please report it (its entry in datasets/manifest.json lists what was recorded)"
+        made_on = f"the manifest does not say which CPU it was made on (here {_cpu(here)})"
     return (
         f"{differs} on the same software versions; {made_on}: a network policy's float products round "
-        "differently on another CPU, so use the dataset as made here (runs record its checksum) or "
-        "regenerate it on such a CPU (datasets/README.md)"
+        "differently on another CPU, so use the dataset as made here (runs record its checksum; "
+        "`idrl datasets make --record` adds this CPU's) or regenerate it on such a CPU (datasets/README.md)"
     )
 
 
@@ -172,9 +188,10 @@ def make(
     manifest: Path | None = None,
     progress: bool = True,
 ) -> tuple[Path, str, bool | None]:
-    """Regenerate a standard dataset; return its folder, its checksum, and whether it matches the
-    manifest (None when the manifest has no checksum yet). With `record`, store checksum, software
-    versions, CPU, the expert's hash and the subsets in the manifest."""
+    """Regenerate a standard dataset; return its folder, its checksum, and whether it matches one of
+    the manifest's records (None when the manifest has no checksum yet). With `record`, store
+    checksum, software versions, CPU, the expert's hash and the subsets in the manifest; on the
+    manifest's software but another CPU, the other bytes are added as that CPU's checksum instead."""
     entry = find_entry(dataset_id, manifest)
     if entry.policy == "expert" and entry.expert_sha256 is not None:
         from idrl.experts.zoo import find_expert
@@ -190,14 +207,19 @@ def make(
     )
     data = load_dataset(path)
     checksum = content_checksum(data)
-    matches = None if entry.checksum is None else checksum == entry.checksum
-    if record:
+    matches = None if entry.checksum is None else entry.recorded_as(checksum) is not None
+    if record and not matches:
         from dataclasses import replace
 
-        subsets = {str(k): {"n_traj": k, "seed": entry.seed} for k in SUBSETS if k < entry.episodes}
-        recorded = replace(
-            entry, checksum=checksum, software=software_versions(), hardware=recorded_hardware(),
-            subsets=subsets, expert_sha256=data.meta.policy.checkpoint_hash,
-        )  # fmt: skip
+        here = recorded_hardware()
+        if matches is False and not version_differences(entry):  # the same software on another CPU
+            others = [o for o in entry.other_cpus if o["hardware"] != here]
+            recorded = replace(entry, other_cpus=[*others, {"checksum": checksum, "hardware": here}])
+        else:
+            subsets = {str(k): {"n_traj": k, "seed": entry.seed} for k in SUBSETS if k < entry.episodes}
+            recorded = replace(
+                entry, checksum=checksum, software=software_versions(), hardware=here, other_cpus=[],
+                subsets=subsets, expert_sha256=data.meta.policy.checkpoint_hash,
+            )  # fmt: skip
         write_manifest([recorded if e.id == dataset_id else e for e in read_manifest(manifest)], manifest)
     return path, checksum, matches

@@ -425,7 +425,7 @@ def _dataset_lines(groups: dict[tuple, list[dict]]) -> list[str]:
     network policy rounds differently), so runs of one id may have learnt from other bytes."""
     from idrl.data.manifest import read_manifest
 
-    listed = {e.id: e.checksum for e in read_manifest()}
+    listed = {e.id: e for e in read_manifest()}
     used: dict[str, Counter] = defaultdict(Counter)
     for runs in groups.values():
         for r in runs:
@@ -437,13 +437,13 @@ def _dataset_lines(groups: dict[tuple, list[dict]]) -> list[str]:
              "Each run's result.json records the content checksum of the dataset it learnt from (runs filed",
              "before that record have none). A standard dataset regenerated on another CPU can differ from",
              "the manifest's bytes (datasets/README.md): such runs learnt from other episodes of the same expert.",
-             "", "| dataset | content checksum | runs | the manifest's |", "|---|---|---:|---|"]  # fmt: skip
+             "", "| dataset | content checksum | runs | in the manifest as |", "|---|---|---:|---|"]  # fmt: skip
     for dataset, counts in sorted(used.items()):
         for checksum, n in sorted(counts.items(), key=lambda kv: kv[0] or ""):
             same = (
                 "-"
                 if checksum is None or dataset not in listed
-                else ("yes" if checksum == listed[dataset] else "no")
+                else (listed[dataset].recorded_as(checksum) or "not there")
             )
             lines.append(
                 f"| {dataset} | {'not recorded' if checksum is None else f'`{checksum}`'} | {n} | {same} |"
