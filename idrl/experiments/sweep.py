@@ -407,10 +407,9 @@ def sweep(
                     if cell is None:
                         break
                     queue.remove(cell)
-                    if _held(spec, cell):
-                        report.elsewhere.append(cell.name)
+                    if _held(spec, cell):  # ends as one claimed after the hand-out would
                         ended.add(cell)
-                        bar.note(f"in use elsewhere: {cell.name}", log)
+                        bar.note(_settle(spec, cell, FolderInUse(cell.name), False, "", report), log)
                         continue
                     share = cell_progress(_run_dir(spec, cell))
                     need = None if deadline is None else cost(cell)
