@@ -154,6 +154,7 @@ def test_record_on_another_cpu_adds_its_checksum_and_keeps_the_manifests(
     """Same software, other CPU, other bytes: --record adds this CPU's checksum, which then verifies;
     a change of software replaces the record and drops the other CPUs' checksums (they were its)."""
     from idrl_cli.main import main
+    from test_collect import refused
 
     from idrl.data import manifest as manifest_module
     from idrl.provenance import software_versions
@@ -180,6 +181,12 @@ def test_record_on_another_cpu_adds_its_checksum_and_keeps_the_manifests(
         entry.id, str(tmp_path / "c"), force=True, record=True, manifest=manifest, progress=False
     )
     assert matches is True and read_manifest(manifest)[0] == recorded  # a match records nothing new
+    faulty = replace(recorded, other_cpus=[{**other, "checksum": "sha256:2"}])  # this CPU, other bytes
+    write_manifest([faulty], manifest)
+    refused(
+        capsys, *args, str(tmp_path / "e"), "--record", match="on the same software and CPU: please report it"
+    )
+    assert read_manifest(manifest) == [faulty]  # a fault is not recorded
     stale = [{"checksum": "sha256:1", "hardware": {"cpu": "A Third CPU", "torch_cpu": "AVX2"}}]
     write_manifest(
         [replace(recorded, software={**recorded.software, "mujoco": "0.0.1"}, other_cpus=stale)], manifest

@@ -160,6 +160,15 @@ def hardware_differences(entry: ManifestEntry) -> list[str]:
             if here.get(name) != made]  # fmt: skip
 
 
+def another_cpu(entry: ManifestEntry) -> bool:
+    """Whether bytes made here that match none of `entry`'s checksums are another CPU's, to record
+    beside them: the same software, on a CPU the entry has no checksum for (else it is a fault)."""
+    here = recorded_hardware()
+    return not version_differences(entry) and all(
+        h != here for h in (entry.hardware, *(o["hardware"] for o in entry.other_cpus))
+    )
+
+
 def why_it_differs(entry: ManifestEntry) -> str:
     """The line for a dataset regenerated from `entry` (as recorded before the run) whose checksum is
     not the manifest's: the software that differs first (installable), else the CPU."""
@@ -167,7 +176,7 @@ def why_it_differs(entry: ManifestEntry) -> str:
     if software := version_differences(entry):
         return f"{differs}; it was made with {', '.join(software)}: install those versions to reproduce it bit for bit"
     here = recorded_hardware()
-    if entry.hardware == here or any(o["hardware"] == here for o in entry.other_cpus):
+    if not another_cpu(entry):
         return f"{differs} on the same software and CPU: please report it (its entry in datasets/manifest.json lists what was recorded)"
     if cpu := hardware_differences(entry):
         made_on = f"it was made on {', '.join(cpu)}"
@@ -212,9 +221,9 @@ def make(
         from dataclasses import replace
 
         here = recorded_hardware()
-        if matches is False and not version_differences(entry):  # the same software on another CPU
-            others = [o for o in entry.other_cpus if o["hardware"] != here]
-            recorded = replace(entry, other_cpus=[*others, {"checksum": checksum, "hardware": here}])
+        if matches is False and not version_differences(entry):  # another CPU's bytes, or a fault
+            others = [*entry.other_cpus, {"checksum": checksum, "hardware": here}]
+            recorded = replace(entry, other_cpus=others) if another_cpu(entry) else entry
         else:
             subsets = {str(k): {"n_traj": k, "seed": entry.seed} for k in SUBSETS if k < entry.episodes}
             recorded = replace(
