@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -61,6 +62,7 @@ def test_collect_writes_a_dataset_minari_and_idrl_accept(capsys, minari_root: Pa
         and out.startswith(f"OK {DEFAULT_ID}")
         and "delay        5" in out
         and "episodes     10" in out
+        and re.search(r"checksum     sha256:[0-9a-f]{64} \(not ", out)  # not the manifest's 1,000 episodes
     )
     code, out, _ = run(capsys, "datasets", "list")
     assert DEFAULT_ID in out

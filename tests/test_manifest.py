@@ -174,6 +174,11 @@ def test_record_on_another_cpu_adds_its_checksum_and_keeps_the_manifests(
     assert (recorded.checksum, recorded.hardware) == ("sha256:0", elsewhere)
     [other] = recorded.other_cpus
     assert other["hardware"] == here
+    assert main(["datasets", "check", entry.id, "--root", str(tmp_path / "a")]) == 0  # verified in place
+    assert (
+        f"checksum     {other['checksum']} (the manifest's checksum for {here['cpu']}"
+        in capsys.readouterr().out
+    )
     assert main([*args, str(tmp_path / "b")]) == 0  # the same bytes again: verified against this CPU's
     out = capsys.readouterr().out
     assert f"{other['checksum']}: bit-identical to the manifest's checksum for {here['cpu']}" in out

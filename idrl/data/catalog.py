@@ -67,7 +67,9 @@ def check(ref: str | Path, root: str | Path | None = None) -> str:
 
     Beyond shapes and metadata (checked by the loader) it verifies the delay itself: every stored
     observation must equal the true state D steps earlier, o_t = s_max(t-D,0), and every episode's
-    recorded return must equal the sum of its rewards.
+    recorded return must equal the sum of its rewards. The summary ends with its content checksum
+    and which of the manifest's records it is, if any: a standard dataset verified in seconds,
+    without regenerating it.
     """
     data = load_dataset(ref, root)
     states = data.oracle_states()
@@ -85,6 +87,18 @@ def check(ref: str | Path, root: str | Path | None = None) -> str:
         )
     if not np.allclose(recorded, returns):
         raise IdrlError(f"{data.name}: recorded episode returns differ from the sums of the stored rewards")
+    from idrl.data.manifest import content_checksum, read_manifest
+
+    checksum = content_checksum(data)
+    entry = next((e for e in read_manifest() if e.id == data.name), None)
+    if entry is None:
+        standing = "not a standard dataset"
+    elif data.num_episodes != entry.episodes:
+        standing = f"not the standard dataset of this id, which has {entry.episodes} episodes"
+    else:
+        standing = entry.recorded_as(checksum) or (
+            "the standard id, but none of the manifest's checksums: made on other software or CPU"
+        )
     lengths = data.lengths
     return "\n".join(
         [
@@ -95,5 +109,6 @@ def check(ref: str | Path, root: str | Path | None = None) -> str:
             f"steps        {data.num_steps} (episode length {lengths.min()}..{lengths.max()}, mean {lengths.mean():.1f})",
             f"return       mean {returns.mean():.2f}, std {returns.std():.2f}, min {returns.min():.2f}, max {returns.max():.2f}",
             f"endings      {int(data.terminations.sum())} terminated, {int(data.truncations.sum())} truncated",
+            f"checksum     {checksum} ({standing})",
         ]
     )
