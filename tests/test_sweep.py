@@ -32,6 +32,7 @@ from idrl.experiments.sweep import (
     plan,
     run_cell,
     sweep,
+    wall_on,
 )
 from idrl.fileutil import OWNER, FolderInUse
 from idrl.train.loop import default_run_dir
@@ -232,6 +233,22 @@ def test_a_cell_is_costed_by_the_runs_filed_on_this_cpu_once_there_are_enough(tm
     assert CellCosts(spec, 0.5, cpu="slow")(idrl) == 1600  # 3 on this CPU: those alone
     assert CellCosts(spec, 0.5, cpu="fast")(idrl) == 1000
     assert CellCosts(spec, 0.75, cpu="other")(idrl) == 1600  # none on it: all 7
+
+
+def test_a_run_resumed_across_cpus_is_costed_by_its_segments_on_this_one() -> None:
+    segments = [
+        {"steps": [0, 100], "wall_s": 50.0, "cpu": "fast"},
+        {"steps": [100, 300], "wall_s": 400.0, "cpu": "slow"},
+        {"steps": [300, 400], "wall_s": 200.0, "cpu": "slow"},
+    ]
+    resumed = {"wall_s": 650.0, "steps": 400, "hardware": {"cpu": "slow"}, "segments": segments}
+    assert wall_on(resumed, "slow") == 800.0  # 600 s for 300 steps there: 2 s a step, 400 steps
+    assert wall_on(resumed, "fast") == 200.0 and wall_on(resumed, "other") is None
+    unknown = {**resumed, "segments": [{"steps": [0, 300], "wall_s": 450.0}, segments[2]]}
+    assert wall_on(unknown, "slow") == 650.0  # a first stretch of no known CPU: the one it finished on
+    assert wall_on(unknown, "fast") is None
+    before = {"wall_s": 650.0, "steps": 400, "hardware": {"cpu": "slow"}}  # filed before segments
+    assert wall_on(before, "slow") == 650.0 and wall_on(before, "fast") is None
 
 
 def test_under_a_time_limit_a_cell_starts_only_if_its_kind_fits_in_the_time_left(tmp_path: Path) -> None:

@@ -627,13 +627,27 @@ def cell_state(spec: SweepSpec, cell: Cell) -> str:
     )
 
 
+def wall_on(result: dict[str, Any], cpu: str) -> float | None:
+    """A filed run's wall seconds as if it had trained on `cpu` alone. Where its `segments` show a
+    stretch on another CPU, those on `cpu` scaled to all its steps; else its wall time if it
+    finished on `cpu` (a stretch checkpointed before segments names no CPU: taken to be that one).
+    None: none of it is known to have run there."""
+    segments = result.get("segments", [])
+    if all(s.get("cpu") in (None, cpu) for s in segments):
+        return result["wall_s"] if result.get("hardware", {}).get("cpu") == cpu else None
+    there = [s for s in segments if s.get("cpu") == cpu]
+    done = sum(s["steps"][1] - s["steps"][0] for s in there)
+    return sum(s["wall_s"] for s in there) * result["steps"] / done if done else None
+
+
 class CellCosts:
     """The wall seconds a cell still needs: the `quantile` of the wall times of the filed runs of its
     algorithm and task (any delay or demonstration count), less the share of its budget done; None
-    where nothing of its kind is filed to cost it by. Where SAME_CPU runs or more of its kind were
-    filed on this machine's CPU (`cpu`: its result.json's hardware), only those count: one CPU here
-    ran the same cells up to 1.5x slower than another, and a cost from the faster one let cells
-    start that the time limit then stopped."""
+    where nothing of its kind is filed to cost it by. Where SAME_CPU runs or more of its kind trained
+    on this machine's CPU (`cpu`), only those count, each at its wall time there (`wall_on`: a run
+    resumed across machines by its segments on this CPU): one CPU here ran the same cells up to
+    1.5x slower than another, and a cost from the faster one let cells start that the time limit
+    then stopped."""
 
     def __init__(self, spec: SweepSpec, quantile: float = 0.5, cpu: str | None = None) -> None:
         self.spec, self.quantile = spec, quantile
@@ -652,8 +666,8 @@ class CellCosts:
                 for p in (Path(self.spec.results) / "runs" / key[0]).glob("*/*/result.json")
                 if (r := json.loads(p.read_text())).get("env_id") == cell.task and "wall_s" in r
             ]
-            here = [r for r in results if r.get("hardware", {}).get("cpu") == self.cpu]
-            self.walls[key] = sorted(r["wall_s"] for r in (here if len(here) >= SAME_CPU else results))
+            here = [w for r in results if (w := wall_on(r, self.cpu)) is not None]
+            self.walls[key] = sorted(here if len(here) >= SAME_CPU else [r["wall_s"] for r in results])
         walls = self.walls[key]
         if not walls:
             return None
