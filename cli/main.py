@@ -697,7 +697,7 @@ def main(argv: list[str] | None = None) -> int:
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def datasets_make(dataset_id: str, root: str | None, force: bool, record: bool, quiet: bool) -> None:
     """Regenerate a standard dataset from the shipped expert and compare it with the manifest."""
-    from idrl.data.manifest import another_cpu, find_entry, make, recorded_hardware, why_it_differs
+    from idrl.data.manifest import another_cpu, cpu_name, find_entry, make, recorded_hardware, why_it_differs
 
     entry = find_entry(dataset_id)  # as it was made: --record rewrites its versions
     path, checksum, matches = make(dataset_id, root, force, record, progress=not quiet)
@@ -708,10 +708,7 @@ def datasets_make(dataset_id: str, root: str | None, force: bool, record: bool, 
     }
     click.echo(f"wrote {path}\n{checksum}: {verdict[matches]}")
     if matches is False and record and another_cpu(entry):
-        here = recorded_hardware()
-        click.echo(
-            f"recorded in the manifest as its checksum on {here['cpu']} (torch_cpu {here['torch_cpu']})"
-        )
+        click.echo(f"recorded in the manifest as its checksum on {cpu_name(recorded_hardware())}")
     elif matches is False:
         raise IdrlError(why_it_differs(entry))
 

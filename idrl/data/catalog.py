@@ -89,7 +89,7 @@ def check(ref: str | Path, root: str | Path | None = None) -> str:
         raise IdrlError(f"{data.name}: recorded episode returns differ from the sums of the stored rewards")
     from idrl.data.manifest import content_checksum, read_manifest
 
-    checksum = content_checksum(data)
+    checksum = content_checksum(data, states)
     entry = next((e for e in read_manifest() if e.id == data.name), None)
     if entry is None:
         standing = "not a standard dataset"

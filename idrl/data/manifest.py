@@ -27,12 +27,13 @@ MANIFEST = Path(__file__).resolve().parents[2] / "datasets" / "manifest.json"
 SUBSETS = (10, 100)
 
 
-def content_checksum(data: DelayedDataset) -> str:
-    """sha256 over every array a learner or an analysis can read, in episode order."""
+def content_checksum(data: DelayedDataset, oracle_states: np.ndarray | None = None) -> str:
+    """sha256 over every array a learner or an analysis can read, in episode order. `oracle_states`:
+    the dataset's, when the caller has read them already (they are read from disk, seconds for 1M steps)."""
     digest = hashlib.sha256()
     arrays = (
         data.observations, data.actions, data.rewards, data.terminations, data.truncations,
-        data.pre_actions, data.lengths, data.oracle_states(),
+        data.pre_actions, data.lengths, data.oracle_states() if oracle_states is None else oracle_states,
     )  # fmt: skip
     for array in arrays:
         digest.update(str((array.dtype.str, array.shape)).encode())
@@ -65,7 +66,7 @@ class ManifestEntry:
             return "the manifest's checksum"
         for other in self.other_cpus:
             if checksum == other["checksum"]:
-                return f"the manifest's checksum for {_cpu(other['hardware'])}"
+                return f"the manifest's checksum for {cpu_name(other['hardware'])}"
         return None
 
     def collect_config(self, root: str | None, force: bool) -> CollectConfig:
@@ -149,7 +150,8 @@ def recorded_hardware() -> dict[str, str]:
     return {"cpu": str(here["cpu"]), "torch_cpu": str(here["torch_cpu"])}
 
 
-def _cpu(recorded: dict[str, str]) -> str:
+def cpu_name(recorded: dict[str, str]) -> str:
+    """A `recorded_hardware()` record as a reader sees it: the CPU and its torch kernel set."""
     return f"{recorded['cpu']} (torch_cpu {recorded['torch_cpu']})"
 
 
@@ -181,7 +183,7 @@ def why_it_differs(entry: ManifestEntry) -> str:
     if cpu := hardware_differences(entry):
         made_on = f"it was made on {', '.join(cpu)}"
     else:
-        made_on = f"the manifest does not say which CPU it was made on (here {_cpu(here)})"
+        made_on = f"the manifest does not say which CPU it was made on (here {cpu_name(here)})"
     return (
         f"{differs} on the same software versions; {made_on}: a network policy's float products round "
         "differently on another CPU, so use the dataset as made here (runs record its checksum; "
