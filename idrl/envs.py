@@ -33,6 +33,12 @@ TASKS: dict[str, Task] = {
 }
 
 
+def train_steps(env_id: str) -> int:
+    """The paper's off-policy budget for `env_id` in environment steps; 1M for a task it does not
+    list (Pendulum-v1, say), as for its MuJoCo tasks but InvertedPendulum."""
+    return TASKS[env_id].train_steps if env_id in TASKS else 1_000_000
+
+
 def check_env_id(env_id: str) -> str:
     """Return `env_id` if Gymnasium knows it; otherwise `IdrlError` naming the paper's tasks.
 

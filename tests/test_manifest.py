@@ -17,6 +17,7 @@ from idrl.data.manifest import (
     version_differences,
     write_manifest,
 )
+from idrl.envs import DEFAULT_TASK
 from idrl.errors import IdrlError
 
 
@@ -53,6 +54,18 @@ def test_shipped_manifest_parses() -> None:
     assert len({e.id for e in entries}) == len(entries)
     raw = json.loads((Path(__file__).parents[1] / "datasets" / "manifest.json").read_text())
     assert raw["format"] == 1
+
+
+def test_the_setup_constraints_pin_the_software_of_the_grids_datasets() -> None:
+    """`make setup` installs constraints.txt; on it the InvertedPendulum datasets (the demo's and the
+    committed grid's) regenerate on the versions their checksums were recorded with."""
+    lines = (Path(__file__).parents[1] / "constraints.txt").read_text().splitlines()
+    pins = dict(line.lower().split("==") for line in lines if line and not line.startswith("#"))
+    entries = [e for e in read_manifest() if e.env_id == DEFAULT_TASK]
+    assert entries and "torch" not in pins  # the Makefile installs the CPU wheel itself
+    for entry in entries:
+        for name in ("numpy", "gymnasium", "mujoco", "minari", "h5py"):
+            assert pins[name] == entry.software[name], (entry.id, name)
 
 
 def test_expert_dataset_regenerates_identically(tmp_path: Path) -> None:

@@ -235,6 +235,23 @@ def test_a_cell_is_costed_by_the_runs_filed_on_this_cpu_once_there_are_enough(tm
     assert CellCosts(spec, 0.75, cpu="other")(idrl) == 1600  # none on it: all 7
 
 
+def test_a_cell_is_costed_by_filed_runs_scaled_to_its_own_budget(tmp_path: Path) -> None:
+    spec = SweepSpec.load(write_spec(tmp_path))  # steps: 120 (bc: 120 updates)
+    idrl, bc = (next(c for c in cells(spec) if c.algo == algo) for algo in ("idrl", "bc"))
+    for algo, budget, wall in [("idrl", {"steps": 480}, 2000), ("bc", {"max_updates": 1200}, 600)]:
+        folder = Path(spec.results) / "runs" / algo / "elsewhere" / "n1-s0"
+        folder.mkdir(parents=True)
+        (folder / "result.json").write_text(json.dumps({"env_id": "Pendulum-v1", "wall_s": wall}))
+        (folder / "config.json").write_text(json.dumps(budget))
+    assert CellCosts(spec)(idrl) == 500  # a quarter of the steps
+    assert CellCosts(spec)(bc) == 60
+    default = SweepSpec.load(write_spec(tmp_path, steps=None, algos=["idrl", "airl", "bc"]))
+    assert CellCosts(default)(idrl) == pytest.approx(2000 * 1_000_000 / 480)  # the default: 1M steps
+    assert CellCosts(default)(bc) == 600 * 50_000 / 1200
+    airl = next(c for c in cells(default) if c.algo == "airl")
+    assert CellCosts(default)(airl) is None  # nothing of its kind filed
+
+
 def test_a_run_resumed_across_cpus_is_costed_by_its_segments_on_this_one() -> None:
     segments = [
         {"steps": [0, 100], "wall_s": 50.0, "cpu": "fast"},

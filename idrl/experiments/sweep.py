@@ -300,12 +300,18 @@ def cell_progress(folder: Path) -> float:
     either file is missing or unreadable (a line being written is skipped)."""
     if (folder / "result.json").exists():
         return 1.0
+    budget, step = run_budget(folder), last_step(folder)
+    return 0.0 if not budget or step is None else min(1.0, max(0.0, step / budget))
+
+
+def run_budget(folder: Path) -> int | None:
+    """The `steps` (bc: `max_updates`) of a run folder's config.json; None where it is missing or
+    unreadable."""
     try:
         config = json.loads((folder / "config.json").read_text())
     except (OSError, ValueError):
-        return 0.0
-    budget, step = config.get("steps") or config.get("max_updates"), last_step(folder)
-    return 0.0 if not budget or step is None else min(1.0, max(0.0, step / budget))
+        return None
+    return config.get("steps") or config.get("max_updates")
 
 
 class SweepProgress:
@@ -642,7 +648,8 @@ def wall_on(result: dict[str, Any], cpu: str) -> float | None:
 
 class CellCosts:
     """The wall seconds a cell still needs: the `quantile` of the wall times of the filed runs of its
-    algorithm and task (any delay or demonstration count), less the share of its budget done; None
+    algorithm and task (any delay or demonstration count), each scaled from its own budget of steps
+    (bc: updates) to the cell's, less the share of the cell's budget done; None
     where nothing of its kind is filed to cost it by. Where SAME_CPU runs or more of its kind trained
     on this machine's CPU (`cpu`), only those count, each at its wall time there (`wall_on`: a run
     resumed across machines by its segments on this CPU): one CPU here ran the same cells up to
@@ -661,13 +668,14 @@ class CellCosts:
     def __call__(self, cell: Cell) -> float | None:
         key = self.kind(cell)
         if key not in self.walls:
-            results = [
-                r
+            budget = cell_run(self.spec, cell)[1].budget(cell.task)
+            results = [  # each with the factor from its budget to this cell's
+                (r, budget / b if (b := run_budget(p.parent)) else 1.0)
                 for p in (Path(self.spec.results) / "runs" / key[0]).glob("*/*/result.json")
                 if (r := json.loads(p.read_text())).get("env_id") == cell.task and "wall_s" in r
             ]
-            here = [w for r in results if (w := wall_on(r, self.cpu)) is not None]
-            self.walls[key] = sorted(here if len(here) >= SAME_CPU else [r["wall_s"] for r in results])
+            here = [w * f for r, f in results if (w := wall_on(r, self.cpu)) is not None]
+            self.walls[key] = sorted(here if len(here) >= SAME_CPU else [r["wall_s"] * f for r, f in results])
         walls = self.walls[key]
         if not walls:
             return None

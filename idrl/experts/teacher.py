@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from idrl.envs import DEFAULT_TASK, TASKS, task_spaces
+from idrl.envs import DEFAULT_TASK, task_spaces, train_steps
 from idrl.policy import ActorPolicy, PolicySpec
 from idrl.train.loop import EnvStep, LoopConfig, prepare_run_dir, run_loop
 from idrl.train.replay import ReplayBuffer
@@ -45,9 +45,7 @@ class TeacherConfig:
 
     @property
     def total_steps(self) -> int:
-        if self.steps is not None:
-            return self.steps
-        return TASKS[self.env_id].train_steps if self.env_id in TASKS else 1_000_000
+        return train_steps(self.env_id) if self.steps is None else self.steps
 
 
 def actor_spec(

@@ -21,7 +21,7 @@ import torch
 
 from idrl.data.loader import load_dataset
 from idrl.data.samplers import DelayedSampler
-from idrl.envs import TASKS, task_spaces
+from idrl.envs import task_spaces, train_steps
 from idrl.experts.teacher import actor_spec
 from idrl.policy import ActorPolicy, PolicySpec
 from idrl.train.discriminator import Discriminator, DiscriminatorConfig
@@ -47,6 +47,10 @@ class AIRLConfig:
     disc_batch: int = 256  # expert and rollout samples per discriminator step
     ppo: PPOConfig = field(default_factory=PPOConfig)
     disc: DiscriminatorConfig = AIRL_DISC
+
+    def budget(self, env_id: str) -> int:
+        """The environment steps it trains for on `env_id`, its default resolved."""
+        return 10 * train_steps(env_id) if self.steps is None else self.steps
 
 
 class AIRLAgent:
@@ -174,8 +178,7 @@ def train_airl(config: AIRLConfig, run_dir: Path, resume: bool = False, progress
     """Train (or resume) AIRL on `config.dataset` in `run_dir`; returns result.json's content."""
     data = load_dataset(config.dataset)
     meta = data.meta
-    base = TASKS[meta.env_id].train_steps if meta.env_id in TASKS else 1_000_000
-    steps = 10 * base if config.steps is None else config.steps
+    steps = config.budget(meta.env_id)
     config = replace(config, steps=steps)
     run_dir = Path(run_dir)
     loop, episodes = start_imitation(config, data, "delayed", run_dir, resume)

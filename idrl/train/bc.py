@@ -55,6 +55,10 @@ class BCConfig:
     eval_episodes: int = 10
     threads: int = 1
 
+    def budget(self, env_id: str) -> int:  # env_id: one signature with the other trainers' configs
+        """The updates it trains for at most (early stopping may end it sooner)."""
+        return self.max_updates
+
 
 def train_bc(config: BCConfig, run_dir: Path, resume: bool = False, progress: bool = True) -> dict:
     """Clone the dataset's actions; return result.json's content. Runs are short: no resume."""

@@ -33,7 +33,7 @@ from idrl.data.loader import DelayedDataset, load_dataset
 from idrl.data.samplers import AugmentedBatch, AugmentedSampler, DelayedSampler
 from idrl.delay import DelayLine, augmented_space, check_delay
 from idrl.device import resolve_device
-from idrl.envs import TASKS, task_spaces
+from idrl.envs import task_spaces, train_steps
 from idrl.errors import IdrlError
 from idrl.experts.teacher import actor_spec
 from idrl.policy import ActorPolicy, PolicySpec
@@ -73,6 +73,10 @@ class IDRLConfig:
     bf16: bool = False  # bfloat16 autocast of the updates (AMX on this CPU); parameters stay float32
     adsac: ADSACConfig = field(default_factory=ADSACConfig)
     disc: DiscriminatorConfig = field(default_factory=DiscriminatorConfig)
+
+    def budget(self, env_id: str) -> int:
+        """The environment steps it trains for on `env_id`, its default resolved."""
+        return train_steps(env_id) if self.steps is None else self.steps
 
 
 class IDRLAgent:
@@ -263,10 +267,10 @@ def train_idrl(config: IDRLConfig, run_dir: Path, resume: bool = False, progress
         raise IdrlError(
             f"--aux-delay must lie in 0..{max(delay - 1, 0)} for a dataset with delay {delay}, got {config.aux_delay}"
         )
-    default_steps = TASKS[meta.env_id].train_steps if meta.env_id in TASKS else 1_000_000
-    steps = default_steps if config.steps is None else config.steps
     adsac = replace(config.adsac, auxiliary=variant.auxiliary)  # the algorithm decides; saved as such
-    config = IDRLConfig(**{**asdict(config), "steps": steps, "adsac": adsac, "disc": config.disc})
+    config = IDRLConfig(
+        **{**asdict(config), "steps": config.budget(meta.env_id), "adsac": adsac, "disc": config.disc}
+    )
     device = resolve_device(config.device)
     run_dir = Path(run_dir)
     loop, episodes = start_imitation(config, data, variant.observation, run_dir, resume)
