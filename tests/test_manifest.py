@@ -159,6 +159,11 @@ def test_a_differing_dataset_on_the_same_software_names_the_cpu(
         capsys, "datasets", "make", entry.id, "--root", str(tmp_path / "r"), "--quiet", match=match
     )
     assert "install those versions" not in line
+    if hardware is None:  # a fault: --record says so too, and leaves the manifest untouched
+        written, text = manifest.stat().st_mtime_ns, manifest.read_text()
+        args = ("datasets", "make", entry.id, "--root", str(tmp_path / "r2"), "--quiet", "--record")
+        refused(capsys, *args, match=match)
+        assert (manifest.stat().st_mtime_ns, manifest.read_text()) == (written, text)
 
 
 def test_record_on_another_cpu_adds_its_checksum_and_keeps_the_manifests(

@@ -232,5 +232,6 @@ def make(
                 entry, checksum=checksum, software=software_versions(), hardware=here, other_cpus=[],
                 subsets=subsets, expert_sha256=data.meta.policy.checkpoint_hash,
             )  # fmt: skip
-        write_manifest([recorded if e.id == dataset_id else e for e in read_manifest(manifest)], manifest)
+        if recorded != entry:  # a fault changes nothing: the manifest stays as it was
+            write_manifest([recorded if e.id == dataset_id else e for e in read_manifest(manifest)], manifest)
     return path, checksum, matches
