@@ -20,7 +20,8 @@ def git_commit() -> str | None:
     change as runs go do not count).
 
     Call it when a run starts. It is read once per process: a long-lived process (a sweep's worker)
-    keeps running the code it imported first, even when HEAD moves on under it.
+    keeps running the code it imported first, even when HEAD moves on under it (a sweep's worker
+    imports every trainer at its first cell, `sweep._pin_code`, so that holds for all its cells).
     """
     here = Path(__file__).resolve().parent
     try:

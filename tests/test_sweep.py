@@ -7,6 +7,7 @@ import os
 import re
 import socket
 import subprocess
+import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -250,6 +251,24 @@ def test_a_cell_is_costed_by_filed_runs_scaled_to_its_own_budget(tmp_path: Path)
     assert CellCosts(default)(bc) == 600 * 50_000 / 1200
     airl = next(c for c in cells(default) if c.algo == "airl")
     assert CellCosts(default)(airl) is None  # nothing of its kind filed
+
+
+def test_a_workers_first_cell_fixes_its_code_and_commit_for_the_cells_after() -> None:
+    """A fresh process (as a spawned worker) that starts a cell has every trainer imported and the
+    commit read: later cells cannot run newer code under the first cell's commit."""
+    probe = """
+import json, sys
+from idrl.experiments import sweep
+from idrl.provenance import git_commit
+trainers = lambda: sorted(m for m in sys.modules if m.startswith("idrl.train.") and m.count(".") == 2)
+before = trainers()
+sweep._pin_code()
+print(json.dumps([before, trainers(), git_commit.cache_info().currsize]))
+"""
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout
+    before, after, commits = json.loads(out)
+    assert "idrl.train.airl" not in before  # the sweep module alone does not load them
+    assert {"idrl.train.airl", "idrl.train.bc", "idrl.train.idrl_trainer"} <= set(after) and commits == 1
 
 
 def test_a_run_resumed_across_cpus_is_costed_by_its_segments_on_this_one() -> None:

@@ -39,7 +39,7 @@ from idrl.delay import check_delay
 from idrl.envs import check_env_id
 from idrl.errors import IdrlError
 from idrl.fileutil import FolderInUse, activity, holder
-from idrl.provenance import hardware
+from idrl.provenance import git_commit, hardware
 from idrl.train.logger import last_step, latest
 from idrl.train.loop import default_run_dir
 
@@ -249,6 +249,7 @@ def run_cell(spec: SweepSpec, cell: Cell, deadline: float | None = None, stop_fl
     from idrl import interrupt
     from idrl.experiments.report import archive, snapshot
 
+    _pin_code()
     interrupt.install(clear=False)  # Ctrl-C reaches the workers too: each checkpoints at its episode's end
     if stop_flag is not None:
         _stop_once(functools.partial(_wait_for, stop_flag))
@@ -277,6 +278,17 @@ def run_cell(spec: SweepSpec, cell: Cell, deadline: float | None = None, stop_fl
             if timer is not None:
                 timer.cancel()
     return str(archive(folder, Path(spec.results)))  # its evaluation waits for a limit reached now
+
+
+def _pin_code() -> None:
+    """Import every trainer and read the commit (cached for the process) together, at a worker's
+    first cell: a worker runs many cells, and a trainer first imported at a later cell would be the
+    code of a later commit under the first cell's recorded one."""
+    import idrl.train.airl
+    import idrl.train.bc
+    import idrl.train.idrl_trainer  # noqa: F401 - imported for their code, not their names
+
+    git_commit()
 
 
 def _overrides(fields: dict[str, Any], nested: dict[str, type]) -> dict[str, Any]:
