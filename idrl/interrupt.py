@@ -4,7 +4,10 @@ Python raises KeyboardInterrupt wherever the main thread happens to be; inside a
 runs many) the exception is printed and swallowed, and the run would carry on. Inside a
 `cooperative()` section the handler therefore only records the request, and the section's loops
 call `check()` at safe points, which raises; the atomic writers then remove their temporary
-folders on the way out. A second signal, or one outside such a section, raises at once.
+folders on the way out. A second signal, or one outside such a section, raises at once; a stop
+requested by the program (`request()`) does not count as a signal, so a signal that reaches a
+process after its own request, or races it (a Ctrl-C reaches a sweep's worker as a signal and as
+the sweep's stop flag), is still a first one.
 Inside a `shielded()` part (every evaluation: a training run's validation, a filing's) `check()`
 lets a request wait for the next safe point after it, so that a stop never cuts them short.
 """
@@ -18,6 +21,7 @@ from collections.abc import Iterator
 from types import FrameType
 
 _requested = threading.Event()
+_signalled = False  # a first signal came (a second one raises at once)
 _depth = 0
 _shields = 0
 
@@ -71,7 +75,9 @@ def cooperate() -> None:
 
 
 def _handler(signum: int, frame: FrameType | None) -> None:
-    if _depth and not _requested.is_set():
+    global _signalled
+    if _depth and not _signalled:
+        _signalled = True
         _requested.set()
         return
     raise KeyboardInterrupt
@@ -83,9 +89,11 @@ def install(clear: bool = True) -> None:
     `clear=False` keeps a stop already requested: a sweep's worker process that was asked to stop
     stops the next cell it is handed too. Only the main thread can take signals; elsewhere a no-op.
     """
+    global _signalled
     if threading.current_thread() is not threading.main_thread():
         return
     if clear:
         _requested.clear()
+        _signalled = False
     signal.signal(signal.SIGINT, _handler)
     signal.signal(signal.SIGTERM, _handler)
